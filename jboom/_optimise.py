@@ -1,0 +1,128 @@
+"""Optimal motion: minimise a criterion over the free spline control points (eq. 6 for the RMS
+torque), with the end conditions (eq. 9) exact by construction.
+
+`optimise_motion` is the entry point: it validates its input, runs the jitted optimisation
+(`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimiser
+diverged. The numerical method is the preconditioned L-BFGS of `jboom._minimise`.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ._criteria import RMSTorque
+from ._errors import OptimisationError
+from ._minimise import MinimiseSettings, Status, minimise
+from ._parameters import BoomParameters
+from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
+
+__all__ = ["OptimisationResult", "optimise_motion", "solve_motion"]
+
+
+class OptimisationResult(eqx.Module):
+    """An optimised motion and how the optimiser got there.
+
+    - `motion`: the optimal `BoomMotion`.
+    - `criterion`: the criterion's value at the optimum (N m for `RMSTorque`).
+    - `status`: a `jboom.Status` code; `converged` is `status == Status.CONVERGED`.
+    - `iterations`, `grad_norm`: iterations taken and the final preconditioned gradient norm.
+    - `history`: the criterion after each iteration (NaN past `iterations`).
+    - `grad_norm_history`: the gradient norm after each iteration.
+    """
+
+    motion: BoomMotion
+    criterion: jax.Array
+    status: jax.Array
+    iterations: jax.Array
+    grad_norm: jax.Array
+    history: jax.Array
+    grad_norm_history: jax.Array
+
+    @property
+    def converged(self):
+        return self.status == Status.CONVERGED
+
+
+def solve_motion(
+    params: BoomParameters,
+    manoeuvre: Manoeuvre,
+    space: SplineSpace,
+    criterion=RMSTorque(),
+    settings: MinimiseSettings = MinimiseSettings(),
+    initial_free=None,
+) -> OptimisationResult:
+    """The pure optimisation (no checks, no exceptions): `jit`- and `vmap`-friendly.
+
+    Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
+    points.
+    """
+    if initial_free is None:
+        initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
+        initial_free = space.free_part(initial)
+
+    def loss(free):
+        return criterion.loss(params, space.motion(free, manoeuvre))
+
+    result = minimise(loss, initial_free, settings)
+    return OptimisationResult(
+        motion=space.motion(result.x, manoeuvre),
+        criterion=criterion.from_loss(params, result.value),
+        status=result.status,
+        iterations=result.iterations,
+        grad_norm=result.grad_norm,
+        history=criterion.from_loss(params, result.history_value),
+        grad_norm_history=result.history_grad_norm,
+    )
+
+
+_solve_motion_jit = eqx.filter_jit(solve_motion)
+
+
+def optimise_motion(
+    params: BoomParameters | None = None,
+    manoeuvre: Manoeuvre | None = None,
+    space: SplineSpace | None = None,
+    criterion=None,
+    settings: MinimiseSettings | None = None,
+    initial_free=None,
+) -> OptimisationResult:
+    """Optimise the boom's motion for `criterion` (default: RMS torque, eq. 5).
+
+    **Arguments:**
+    - `params`: a `BoomParameters` (default: the paper's values).
+    - `manoeuvre`: a `Manoeuvre` (default: 45 deg to 85 deg in 1 s).
+    - `space`: a `SplineSpace` (default: 20 control points, degree 5, rest ends).
+    - `criterion`: default `RMSTorque()`.
+    - `settings`: a `MinimiseSettings` (iteration cap, tolerance).
+    - `initial_free`: optional starting free control points.
+
+    **Returns:** an `OptimisationResult`. Raises `OptimisationError` if the optimiser diverged
+    (non-finite criterion). A run that hits the iteration cap is returned with
+    `converged == False`.
+    """
+    params = BoomParameters() if params is None else params
+    manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
+    space = SplineSpace() if space is None else space
+    criterion = RMSTorque() if criterion is None else criterion
+    settings = MinimiseSettings() if settings is None else settings
+    if not jax.config.jax_enable_x64:
+        warnings.warn(
+            "jboom is running in float32 (jax_enable_x64 is off): results will be accurate to "
+            "about 1e-4 at best. Call jax.config.update('jax_enable_x64', True) first.",
+            stacklevel=2,
+        )
+    result = _solve_motion_jit(params, manoeuvre, space, criterion, settings, initial_free)
+    status = int(result.status)
+    if status == Status.DIVERGED:
+        raise OptimisationError(
+            f"the optimiser diverged after {int(result.iterations)} iterations (the criterion "
+            "or its gradient became non-finite). Check the parameters, or use fewer control "
+            "points or a different starting motion."
+        )
+    if not np.all(np.isfinite(np.asarray(result.motion.coefficients))):
+        raise OptimisationError("the optimiser returned non-finite control points.")
+    return result

@@ -1,0 +1,186 @@
+"""Simulation of both equations of motion with diffrax, in boom-angle mode (the paper's).
+
+In boom-angle mode the drive imposes $\\alpha(t)$ (the spline). The drive torque then follows
+from (2a), i.e. eq. (4), independently of the stiffness, and the frame obeys (2b) driven by
+$-M(t)$:
+
+$$J_2 \\ddot\\varphi = -M(t) - m_2 g\\,\\mathrm{arm} \\cos\\varphi - c l_2^2 (\\varphi - \\varphi_0),
+\\qquad \\psi = \\alpha - \\varphi \\;\\text{(1)}, \\qquad F_1 \\text{ from (3)}.$$
+
+The frame starts at rest, either at $\\varphi(0) = \\varphi_0$ (`frame_start="zero"`, the paper's
+choice, $\\varphi_0 = 0$) or at its static equilibrium $\\varphi_{eq}(\\alpha_0)$ under the
+holding torque (`frame_start="equilibrium"`, the physical start).
+
+The frame is a stiff, lightly loaded oscillator (about 19.5 Hz for the paper's values); diffrax's
+explicit 8th-order Dormand-Prince with a PID step controller at tight tolerances resolves it.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._dynamics import (
+    boom_torque,
+    frame_acceleration,
+    rod_force,
+    static_frame_angle,
+)
+from ._errors import ParameterError, SimulationError
+from ._parameters import BoomParameters
+from ._trajectory import BoomMotion
+
+__all__ = ["FRAME_STARTS", "Simulation", "SimulationSettings", "frame_initial_angle", "simulate"]
+
+FRAME_STARTS = ("zero", "equilibrium")
+
+
+class SimulationSettings(eqx.Module):
+    """Numerical settings of `simulate` (static).
+
+    - `rtol`, `atol`: tolerances of the PID step-size controller.
+    - `max_steps`: step limit; reaching it is an error (`SimulationError`), never a silent
+      truncation.
+    - `solver`: `"dopri8"` (default), `"tsit5"` or `"dopri5"`.
+    """
+
+    rtol: float = eqx.field(static=True, default=1e-10)
+    atol: float = eqx.field(static=True, default=1e-12)
+    max_steps: int = eqx.field(static=True, default=100_000)
+    solver: str = eqx.field(static=True, default="dopri8")
+
+    def __check_init__(self):
+        if self.solver not in _SOLVERS:
+            raise ParameterError(f"solver must be one of {sorted(_SOLVERS)}, got {self.solver!r}.")
+        if not (self.rtol > 0 and self.atol > 0):
+            raise ParameterError(f"rtol and atol must be positive, got {self.rtol}, {self.atol}.")
+        if not (isinstance(self.max_steps, int) and self.max_steps > 0):
+            raise ParameterError(f"max_steps must be a positive integer, got {self.max_steps!r}.")
+
+
+_SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
+
+
+class Simulation(eqx.Module):
+    """Time histories on the grid `t` (s): boom angle `alpha`, its derivatives, relative angle
+    `psi` = alpha - phi, frame angle `phi` and rate `phi_dot` (rad, rad/s), drive torque `torque`
+    (N m), rod force `rod_force` (N), and diffrax's `result` code."""
+
+    t: jax.Array
+    alpha: jax.Array
+    alpha_dot: jax.Array
+    alpha_ddot: jax.Array
+    psi: jax.Array
+    phi: jax.Array
+    phi_dot: jax.Array
+    torque: jax.Array
+    rod_force: jax.Array
+    result: diffrax.RESULTS
+    num_steps: jax.Array
+
+
+def frame_initial_angle(params: BoomParameters, alpha_start, frame_start: str):
+    """$\\varphi(0)$ for `frame_start` `"zero"` ($\\varphi_0$) or `"equilibrium"`."""
+    if frame_start == "zero":
+        return params.frame_rest_angle * jnp.ones_like(jnp.asarray(alpha_start, dtype=float))
+    if frame_start == "equilibrium":
+        return static_frame_angle(params, alpha_start)
+    raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
+
+
+def _frame_vector_field(torque_fn):
+    def field(t, y, params):
+        phi, phi_dot = y
+        return phi_dot, frame_acceleration(params, phi, torque_fn(t))
+
+    return field
+
+
+def integrate_frame(
+    params: BoomParameters,
+    torque_fn,
+    y0,
+    t0,
+    t1,
+    ts,
+    settings: SimulationSettings = SimulationSettings(),
+):
+    """Integrate (2b) driven by the torque `torque_fn(t)` from `y0 = (phi, phi_dot)`.
+
+    Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
+    """
+    term = diffrax.ODETerm(_frame_vector_field(torque_fn))
+    controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
+    return diffrax.diffeqsolve(
+        term,
+        _SOLVERS[settings.solver](),
+        t0=t0,
+        t1=t1,
+        dt0=None,
+        y0=y0,
+        args=params,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=settings.max_steps,
+        throw=False,
+    )
+
+
+def simulate(
+    params: BoomParameters,
+    motion: BoomMotion,
+    *,
+    frame_start: str = "zero",
+    n_save: int = 501,
+    settings: SimulationSettings = SimulationSettings(),
+) -> Simulation:
+    """Simulate both equations in boom-angle mode on `n_save` equally spaced times in [0, T].
+
+    `jit`/`vmap`/`grad`-friendly. It does not raise on solver failure (so that it can run under
+    `vmap`); call `check_simulation` on the result outside of `jit` for a clear error.
+    """
+    duration = motion.duration
+
+    def torque_fn(t):
+        return boom_torque(params, motion(t, 0), motion(t, 2))
+
+    ts = jnp.linspace(0.0, 1.0, n_save) * duration
+    phi_start = frame_initial_angle(params, motion(0.0), frame_start)
+    y0 = (phi_start, jnp.zeros_like(phi_start))
+    sol = integrate_frame(params, torque_fn, y0, 0.0, duration, ts, settings)
+    phi, phi_dot = sol.ys
+    alpha = motion(ts, 0)
+    alpha_ddot = motion(ts, 2)
+    torque = boom_torque(params, alpha, alpha_ddot)
+    psi = alpha - phi
+    return Simulation(
+        t=ts,
+        alpha=alpha,
+        alpha_dot=motion(ts, 1),
+        alpha_ddot=alpha_ddot,
+        psi=psi,
+        phi=phi,
+        phi_dot=phi_dot,
+        torque=torque,
+        rod_force=rod_force(params, torque, psi),
+        result=sol.result,
+        num_steps=sol.stats["num_steps"],
+    )
+
+
+def check_simulation(sim: Simulation, settings: SimulationSettings = SimulationSettings()):
+    """Raise `SimulationError` with a clear message if the simulation failed."""
+    if sim.result != diffrax.RESULTS.successful:
+        if int(sim.num_steps) >= settings.max_steps:
+            raise SimulationError(
+                f"the frame simulation reached its step limit max_steps={settings.max_steps} "
+                f"(rtol={settings.rtol}, atol={settings.atol}). Raise max_steps or loosen the "
+                "tolerances; a very stiff base (large c) needs more steps."
+            )
+        raise SimulationError(f"the frame simulation failed: {sim.result}")
+    if not bool(jnp.all(jnp.isfinite(sim.phi))):
+        raise SimulationError(
+            "the frame simulation produced non-finite angles; check the parameters."
+        )

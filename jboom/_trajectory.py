@@ -1,0 +1,194 @@
+"""The boom's motion $\\alpha(t)$ as a clamped B-spline in normalised time, with exact end
+conditions.
+
+With $s = t/T$ the motion is $\\alpha(t) = A(t/T)$, $A(s) = \\sum_i c_i N_{i,p}(s)$ on [0, 1], so
+$\\alpha^{(k)}(t) = A^{(k)}(s)/T^k$. Working in normalised time makes the duration $T$ an
+ordinary array (differentiable and batchable) while the knots stay fixed.
+
+End conditions are exact by construction: for a clamped spline the first $k$ derivatives at an end
+depend only on the first (last) $k + 1$ control points, so
+- `"rest"` (eq. 9: $\\alpha = \\alpha_0, \\dot\\alpha = 0$ at $t=0$, $\\alpha = \\alpha_T, \\dot\\alpha = 0$
+  at $t=T$) fixes $c_0 = c_1 = \\alpha_0$ and $c_{n-2} = c_{n-1} = \\alpha_T$;
+- `"smooth"` also sets $\\ddot\\alpha = 0$ at both ends ($c_2 = \\alpha_0$, $c_{n-3} = \\alpha_T$), so
+  the torque starts and ends at the static holding torque.
+Only the remaining $n - 2k$ control points are free.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from . import _bspline
+from ._errors import ParameterError
+from ._validation import concrete_or_none, require
+
+__all__ = ["BoomMotion", "Manoeuvre", "SplineSpace", "END_CONDITIONS"]
+
+#: Number of control points fixed at each end, per end condition.
+END_CONDITIONS = {"rest": 2, "smooth": 3}
+
+
+class Manoeuvre(eqx.Module):
+    """What the motion must do: go from `alpha_start` to `alpha_end` (rad) in `duration` (s).
+
+    Array fields, so a batch of manoeuvres can be vmapped. Checked at construction.
+    """
+
+    alpha_start: jnp.ndarray
+    alpha_end: jnp.ndarray
+    duration: jnp.ndarray
+
+    def __init__(self, alpha_start=np.deg2rad(45.0), alpha_end=np.deg2rad(85.0), duration=1.0):
+        self.alpha_start = jnp.asarray(alpha_start, dtype=float)
+        self.alpha_end = jnp.asarray(alpha_end, dtype=float)
+        self.duration = jnp.asarray(duration, dtype=float)
+
+    def __check_init__(self):
+        require("duration T (s)", self.duration, positive=True, fix="Give a positive duration.")
+        require("alpha_start (rad)", self.alpha_start)
+        require("alpha_end (rad)", self.alpha_end)
+        a0, a1 = concrete_or_none(self.alpha_start), concrete_or_none(self.alpha_end)
+        if a0 is not None and a1 is not None and np.any(a0 == a1):
+            raise ParameterError(
+                f"alpha_start and alpha_end are equal ({np.rad2deg(a0)!r} deg): there is no "
+                "motion to optimise. Give different start and end angles."
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class SplineSpace:
+    """The discretisation: a clamped B-spline of `degree` with `n_control` control points, its
+    end conditions (`"rest"` or `"smooth"`) and the Gauss-Legendre order used on each knot
+    interval for the criteria's integrals. Hashable: pass it as a static argument.
+    """
+
+    n_control: int = 20
+    degree: int = 5
+    ends: str = "rest"
+    quadrature_order: int = 8
+
+    def __post_init__(self):
+        if self.ends not in END_CONDITIONS:
+            raise ParameterError(
+                f"ends must be one of {sorted(END_CONDITIONS)}, got {self.ends!r}."
+            )
+        if not isinstance(self.degree, int) or self.degree < 3:
+            raise ParameterError(
+                f"spline degree must be an integer >= 3 (the torque needs a continuous "
+                f"alpha''), got {self.degree!r}. The default, 5, is recommended."
+            )
+        if self.ends == "smooth" and self.degree < 4:
+            raise ParameterError(f"'smooth' ends need degree >= 4, got degree={self.degree}.")
+        minimum = max(self.degree + 1, 2 * self.n_fixed + 1)
+        if not isinstance(self.n_control, int) or self.n_control < minimum:
+            raise ParameterError(
+                f"n_control={self.n_control!r} is too few control points for degree "
+                f"{self.degree} with {self.ends!r} ends: need at least {minimum} "
+                f"({self.n_fixed} are fixed at each end and at least one must be free)."
+            )
+        if not isinstance(self.quadrature_order, int) or self.quadrature_order < 2:
+            raise ParameterError(
+                f"quadrature_order must be an integer >= 2, got {self.quadrature_order!r}."
+            )
+
+    @property
+    def n_fixed(self) -> int:
+        """Control points fixed at each end by the end condition."""
+        return END_CONDITIONS[self.ends]
+
+    @property
+    def n_free(self) -> int:
+        return self.n_control - 2 * self.n_fixed
+
+    @property
+    def n_intervals(self) -> int:
+        return self.n_control - self.degree
+
+    def assemble(self, free, alpha_start, alpha_end):
+        """Full control-point vector from the free ones, with the ends fixed exactly."""
+        free = jnp.asarray(free)
+        start = jnp.broadcast_to(alpha_start, (self.n_fixed,)).astype(free.dtype)
+        end = jnp.broadcast_to(alpha_end, (self.n_fixed,)).astype(free.dtype)
+        return jnp.concatenate([start, free, end])
+
+    def free_part(self, coefficients):
+        return coefficients[self.n_fixed : self.n_control - self.n_fixed]
+
+    def initial_coefficients(self, alpha_start, alpha_end):
+        """Control points of the quintic rest-to-rest motion
+        $\\alpha_0 + (\\alpha_T - \\alpha_0)(10 s^3 - 15 s^4 + 6 s^5)$ (exact for degree >= 5,
+        a least-squares fit otherwise): the optimiser's default starting point."""
+        unit = jnp.asarray(_unit_profile_coefficients(self))
+        return alpha_start + (alpha_end - alpha_start) * unit
+
+    def motion(self, free, manoeuvre: Manoeuvre) -> BoomMotion:
+        coefficients = self.assemble(free, manoeuvre.alpha_start, manoeuvre.alpha_end)
+        return BoomMotion(coefficients, manoeuvre.duration, self.degree)
+
+
+@functools.cache
+def _unit_profile_coefficients(space: SplineSpace) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, 20 * space.n_control + 1)
+    profile = 10 * s**3 - 15 * s**4 + 6 * s**5
+    basis = _bspline.design_matrix(s, space.n_control, space.degree)
+    k = space.n_fixed
+    fixed = np.zeros(space.n_control)
+    fixed[-k:] = 1.0
+    free_basis = basis[:, k:-k]
+    rhs = profile - basis @ fixed
+    free, *_ = np.linalg.lstsq(free_basis, rhs, rcond=None)
+    coefficients = fixed.copy()
+    coefficients[k:-k] = free
+    coefficients.setflags(write=False)
+    return coefficients
+
+
+@functools.cache
+def quadrature_matrices(n_control: int, degree: int, order: int, max_derivative: int = 3):
+    """Composite Gauss-Legendre nodes $s_q$, weights $w_q$ (summing to one) and the design
+    matrices $B^{(k)}_{qi} = N^{(k)}_{i,p}(s_q)$ for $k = 0..$`max_derivative`."""
+    nodes, weights = _bspline.gauss_legendre_nodes(n_control - degree, order)
+    matrices = tuple(
+        _bspline.design_matrix(nodes, n_control, degree, k)
+        for k in range(min(max_derivative, degree) + 1)
+    )
+    for m in matrices:
+        m.setflags(write=False)
+    return nodes, weights, matrices
+
+
+class BoomMotion(eqx.Module):
+    """A boom motion $\\alpha(t)$ on $[0, T]$: spline control points (rad) in normalised time
+    and the duration $T$ (s). `degree` is static."""
+
+    coefficients: jnp.ndarray
+    duration: jnp.ndarray
+    degree: int = eqx.field(static=True)
+
+    @property
+    def n_control(self) -> int:
+        return self.coefficients.shape[-1]
+
+    def __call__(self, t, derivative: int = 0):
+        """$\\alpha^{(k)}(t)$ in rad/s$^k$ at times `t` (s) in $[0, T]$."""
+        s = jnp.asarray(t) / self.duration
+        value = _bspline.evaluate(self.coefficients, s, self.degree, derivative)
+        return value / self.duration**derivative
+
+    def on_quadrature(self, order: int = 8, max_derivative: int = 3):
+        """Times $t_q$, weights $w_q$ with $\\sum_q w_q f(t_q) \\approx \\frac1T\\int_0^T f\\,dt$,
+        and $[\\alpha, \\dot\\alpha, \\ddot\\alpha, \\dddot\\alpha]$ at $t_q$ (up to
+        `max_derivative`). Exact for polynomials of degree $2\\,$`order`$-1$ on each knot
+        interval."""
+        nodes, weights, matrices = quadrature_matrices(
+            self.n_control, self.degree, order, max_derivative
+        )
+        derivatives = [
+            (jnp.asarray(b) @ self.coefficients) / self.duration**k for k, b in enumerate(matrices)
+        ]
+        return nodes * self.duration, jnp.asarray(weights), derivatives

@@ -1,16 +1,22 @@
-"""A jitted, preconditioned L-BFGS loop (optax) with a real convergence test.
+"""Jitted minimisation with curvature: modified Newton or preconditioned L-BFGS, both as optax
+gradient transformations with an optax line search, and a real convergence test.
 
-The criteria jboom minimises are nearly quadratic in the spline coefficients, with a Hessian
+The criteria jboom minimises are nearly quadratic in the spline's control points, with a Hessian
 whose condition number grows like $n^4$ (the criterion weighs $\\ddot\\alpha$): plain gradient
-steps stall. `minimise` therefore changes variables once, $x = x_0 + P z$ with
-$P = H_0^{-1/2}$ from the Hessian $H_0$ at the starting point (eigenvalues floored so $P$ is
-symmetric positive definite), and runs `optax.lbfgs` with its zoom line search on $z$. In $z$
-the Hessian is close to the identity, so L-BFGS converges in a few tens of iterations whatever
-the number of control points.
+steps stall. Two methods use curvature instead:
 
-Convergence: $\\|\\nabla_z f\\|_2 \\le$ `gtol`. Since $\\|\\nabla_z f\\|^2 \\approx
-\\nabla f^\\top H^{-1} \\nabla f$ is the squared Newton decrement, this bounds
-$f - f^* \\approx \\tfrac12 \\|\\nabla_z f\\|^2$ independently of the scaling of $x$.
+- `"newton"` (default): the step is $d = -|H|_\\epsilon^{-1} \\nabla f$, where $|H|_\\epsilon$ is
+  the exact Hessian with its eigenvalues replaced by their magnitudes, floored at
+  $\\epsilon \\max|\\lambda|$ (a descent direction even where $H$ is indefinite), followed by
+  optax's backtracking (Armijo) line search. Quadratic convergence; the Hessian of an
+  $n \\le 60$ problem is cheap when the criterion needs no simulation.
+- `"lbfgs"`: a change of variables $x = x_0 + P z$, $P = |H_0|_\\epsilon^{-1/2}$ from the Hessian
+  at the start (or a given matrix), then `optax.lbfgs` with its zoom line search on $z$. For
+  criteria whose Hessian is expensive (through a simulation).
+
+Convergence, for both: the Newton decrement $\\lambda = (\\nabla f^\\top |H|^{-1} \\nabla f)^{1/2}$
+(with $H$ current for Newton, $H_0$ for L-BFGS, where $\\lambda = \\|\\nabla_z f\\|$) is at most
+`gtol`. Since $f - f^* \\approx \\lambda^2/2$, this is independent of the scaling of $x$.
 """
 
 from __future__ import annotations
@@ -23,7 +29,17 @@ import jax
 import jax.numpy as jnp
 import optax
 
-__all__ = ["MinimiseResult", "MinimiseSettings", "Status", "minimise"]
+from ._errors import ParameterError
+
+__all__ = [
+    "MinimiseResult",
+    "MinimiseSettings",
+    "Status",
+    "minimise",
+    "scale_by_modified_newton",
+]
+
+METHODS = ("newton", "lbfgs")
 
 
 class Status(enum.IntEnum):
@@ -38,49 +54,126 @@ class Status(enum.IntEnum):
 class MinimiseSettings(eqx.Module):
     """Settings of `minimise` (all static: changing them recompiles).
 
+    - `method`: `"newton"` or `"lbfgs"` (see the module's docstring).
     - `max_iterations`: iteration cap.
-    - `gtol`: convergence when the preconditioned gradient norm is at most this.
+    - `gtol`: convergence when the Newton decrement is at most this.
     - `memory_size`: L-BFGS history length.
-    - `max_linesearch_steps`: zoom line search budget per iteration.
+    - `max_linesearch_steps`: line search budget per iteration.
     - `stall_iterations`: stop as stalled after this many iterations without decrease.
-    - `eigenvalue_floor`: relative floor on the preconditioner's eigenvalues.
+    - `eigenvalue_floor`: relative floor on the eigenvalues of $|H|$.
+    - `roundoff_rtol`: relative slack of the line search's decrease test (round-off of $f$).
     """
 
+    method: str = eqx.field(static=True, default="newton")
     max_iterations: int = eqx.field(static=True, default=200)
-    gtol: float = eqx.field(static=True, default=1e-10)
+    gtol: float = eqx.field(static=True, default=1e-8)
     memory_size: int = eqx.field(static=True, default=20)
     max_linesearch_steps: int = eqx.field(static=True, default=30)
     stall_iterations: int = eqx.field(static=True, default=5)
     eigenvalue_floor: float = eqx.field(static=True, default=1e-12)
+    roundoff_rtol: float = eqx.field(static=True, default=1e-14)
+
+    def __check_init__(self):
+        if self.method not in METHODS:
+            raise ParameterError(f"method must be one of {METHODS}, got {self.method!r}.")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise ParameterError(
+                f"max_iterations must be an integer >= 1, got {self.max_iterations!r}."
+            )
+        if not self.gtol > 0:
+            raise ParameterError(f"gtol must be positive, got {self.gtol!r}.")
 
 
 class MinimiseResult(NamedTuple):
     """Outcome of `minimise`.
 
-    `history_value[i]` and `history_grad_norm[i]` are the criterion and the preconditioned
-    gradient norm after `i` iterations (NaN beyond `iterations`).
+    `history_value[i]` and `history_decrement[i]` are the criterion and the Newton decrement
+    after `i` iterations (NaN beyond `iterations`).
     """
 
     x: jax.Array
     value: jax.Array
-    grad_norm: jax.Array
+    decrement: jax.Array
     iterations: jax.Array
     status: jax.Array
     history_value: jax.Array
-    history_grad_norm: jax.Array
+    history_decrement: jax.Array
 
     @property
     def converged(self):
         return self.status == Status.CONVERGED
 
 
-def _preconditioner(hessian, floor):
+def _modified_eigh(hessian, floor):
+    """Eigenvectors and floored eigenvalue magnitudes of the symmetrised `hessian`."""
     hessian = 0.5 * (hessian + hessian.T)
     eigenvalues, vectors = jnp.linalg.eigh(hessian)
     magnitude = jnp.abs(eigenvalues)
     magnitude = jnp.maximum(magnitude, floor * jnp.max(magnitude))
     magnitude = jnp.where(jnp.isfinite(magnitude) & (magnitude > 0), magnitude, 1.0)
-    return (vectors / jnp.sqrt(magnitude)) @ vectors.T
+    return vectors, magnitude
+
+
+def _newton_direction(hessian, grad, floor):
+    vectors, magnitude = _modified_eigh(hessian, floor)
+    return -vectors @ ((vectors.T @ grad) / magnitude)
+
+
+def scale_by_modified_newton(
+    eigenvalue_floor: float = 1e-12,
+) -> optax.GradientTransformationExtraArgs:
+    """optax transformation: gradient $g$ to the modified Newton step $-|H|_\\epsilon^{-1} g$.
+
+    Its `update` needs the keyword argument `hessian` (the Hessian at `params`). Follow it with
+    a line search, e.g. `optax.scale_by_backtracking_linesearch` (as `minimise` does).
+    """
+
+    def init(params):
+        del params
+        return optax.EmptyState()
+
+    def update(updates, state, params=None, *, hessian, **extra_args):
+        del params, extra_args
+        return _newton_direction(hessian, updates, eigenvalue_floor), state
+
+    return optax.GradientTransformationExtraArgs(init, update)
+
+
+def _status(value, decrement, it, since_best, settings: MinimiseSettings):
+    finite = jnp.isfinite(value) & jnp.isfinite(decrement)
+    status = jnp.where(it >= settings.max_iterations, Status.MAX_ITERATIONS, -1)
+    status = jnp.where(since_best >= settings.stall_iterations, Status.STALLED, status)
+    status = jnp.where(decrement <= settings.gtol, Status.CONVERGED, status)
+    return jnp.where(finite, status, Status.DIVERGED)
+
+
+def _linesearch(settings: MinimiseSettings):
+    """optax's backtracking (Armijo) line search, trying the full (quasi-)Newton step first
+    every iteration, and accepting a step whose increase is within round-off of the value
+    (`rtol`): near the optimum the predicted decrease $\\lambda^2/2$ falls below the
+    resolution of $f$, where a strict Armijo test would reject the correct step and stall."""
+    return optax.scale_by_backtracking_linesearch(
+        max_backtracking_steps=settings.max_linesearch_steps,
+        decrease_factor=0.5,
+        increase_factor=jnp.inf,
+        max_learning_rate=1.0,
+        rtol=settings.roundoff_rtol,
+        store_grad=True,
+    )
+
+
+class _Carry(NamedTuple):
+    x: jax.Array
+    opt_state: optax.OptState
+    hessian: jax.Array  # current Hessian (Newton) or unused placeholder (L-BFGS)
+    value: jax.Array
+    decrement: jax.Array
+    best: jax.Array
+    since_best: jax.Array
+    it: jax.Array
+    status: jax.Array
+    history_value: jax.Array
+    history_decrement: jax.Array
 
 
 def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=None):
@@ -90,110 +183,115 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
     - `fun`: a JAX-traceable function of `x` (closures over arrays are fine).
     - `x0`: starting point, shape `(n,)`.
     - `settings`: a `MinimiseSettings`.
-    - `hessian`: optional matrix used for the preconditioner instead of the exact Hessian at
-      `x0` (useful when the exact one is expensive, e.g. through a simulation).
+    - `hessian`: for `"lbfgs"`, an optional matrix for the preconditioner instead of the exact
+      Hessian at `x0` (useful when that is expensive, e.g. through a simulation).
 
     **Returns:** a `MinimiseResult`. Works under `jit` and `vmap` (each lane has its own
     status; finished lanes stop changing).
     """
     x0 = jnp.asarray(x0)
-    h0 = jax.hessian(fun)(x0) if hessian is None else hessian
-    precond = _preconditioner(h0, settings.eigenvalue_floor)
+    floor = settings.eigenvalue_floor
+    if settings.method == "newton":
+        objective = fun
+        start = x0
+        newton = scale_by_modified_newton(floor)
+        optimiser = _linesearch(settings)
 
-    def f_z(z):
-        return fun(x0 + precond @ z)
+        def step(grad, opt_state, y, value, hess):
+            direction, _ = newton.update(grad, optax.EmptyState(), y, hessian=hess)
+            return optimiser.update(
+                direction, opt_state, y, value=value, grad=grad, value_fn=objective
+            )
 
-    optimiser = optax.lbfgs(
-        memory_size=settings.memory_size,
-        linesearch=optax.scale_by_zoom_linesearch(
-            max_linesearch_steps=settings.max_linesearch_steps
-        ),
-    )
-    value_and_grad = optax.value_and_grad_from_state(f_z)
-    z0 = jnp.zeros_like(x0)
-    state0 = optimiser.init(z0)
-    v0, g0 = jax.value_and_grad(f_z)(z0)
-    n_hist = settings.max_iterations + 1
-    hist_v = jnp.full((n_hist,), jnp.nan, dtype=v0.dtype).at[0].set(v0)
-    hist_g = jnp.full((n_hist,), jnp.nan, dtype=v0.dtype).at[0].set(jnp.linalg.norm(g0))
+        def to_x(y):
+            return y
 
-    def status_of(value, gnorm, it, since_best):
-        finite = jnp.isfinite(value) & jnp.isfinite(gnorm)
-        return jnp.where(
-            ~finite,
-            Status.DIVERGED,
-            jnp.where(
-                gnorm <= settings.gtol,
-                Status.CONVERGED,
-                jnp.where(
-                    since_best >= settings.stall_iterations,
-                    Status.STALLED,
-                    jnp.where(it >= settings.max_iterations, Status.MAX_ITERATIONS, -1),
-                ),
-            ),
+        def curvature(y):
+            return jax.hessian(objective)(y)
+
+        def decrement_of(grad, hess):
+            return jnp.sqrt(jnp.maximum(-grad @ _newton_direction(hess, grad, floor), 0.0))
+
+    else:
+        h0 = jax.hessian(fun)(x0) if hessian is None else hessian
+        vectors, magnitude = _modified_eigh(h0, floor)
+        precond = (vectors / jnp.sqrt(magnitude)) @ vectors.T
+
+        def to_x(z):
+            return x0 + precond @ z
+
+        def objective(z):
+            return fun(to_x(z))
+
+        start = jnp.zeros_like(x0)
+        optimiser = optax.lbfgs(
+            memory_size=settings.memory_size,
+            linesearch=_linesearch(settings),
         )
 
-    class Carry(NamedTuple):
-        z: jax.Array
-        state: optax.OptState
-        value: jax.Array
-        gnorm: jax.Array
-        best: jax.Array
-        since_best: jax.Array
-        it: jax.Array
-        status: jax.Array
-        hist_v: jax.Array
-        hist_g: jax.Array
+        def step(grad, opt_state, z, value, hess):
+            del hess
+            return optimiser.update(grad, opt_state, z, value=value, grad=grad, value_fn=objective)
 
-    def cond(c):
-        return c.status < 0
+        def curvature(z):
+            return jnp.zeros((0, 0), z.dtype)
 
-    def body(c):
-        value, grad = value_and_grad(c.z, state=c.state)
-        updates, state = optimiser.update(grad, c.state, c.z, value=value, grad=grad, value_fn=f_z)
-        z = optax.apply_updates(c.z, updates)
-        new_value = optax.tree.get(state, "value")
-        new_grad = optax.tree.get(state, "grad")
-        gnorm = jnp.linalg.norm(new_grad)
+        def decrement_of(grad, hess):
+            return jnp.linalg.norm(grad)
+
+    value_and_grad = optax.value_and_grad_from_state(objective)
+    v0, g0 = jax.value_and_grad(objective)(start)
+    h0_current = curvature(start)
+    d0 = decrement_of(g0, h0_current)
+    n_history = settings.max_iterations + 1
+    nan = jnp.full((n_history,), jnp.nan, dtype=v0.dtype)
+    zero = jnp.asarray(0)
+
+    def body(c: _Carry) -> _Carry:
+        value, grad = value_and_grad(c.x, state=c.opt_state)
+        updates, opt_state = step(grad, c.opt_state, c.x, value, c.hessian)
+        x = optax.apply_updates(c.x, updates)
+        new_value = optax.tree.get(opt_state, "value")
+        new_grad = optax.tree.get(opt_state, "grad")
+        hess = curvature(x)
+        decrement = decrement_of(new_grad, hess)
         it = c.it + 1
         improved = new_value < c.best
-        best = jnp.where(improved, new_value, c.best)
         since_best = jnp.where(improved, 0, c.since_best + 1)
-        status = status_of(new_value, gnorm, it, since_best)
-        return Carry(
-            z,
-            state,
-            new_value,
-            gnorm,
-            best,
-            since_best,
-            it,
-            status,
-            c.hist_v.at[it].set(new_value),
-            c.hist_g.at[it].set(gnorm),
+        return _Carry(
+            x=x,
+            opt_state=opt_state,
+            hessian=hess,
+            value=new_value,
+            decrement=decrement,
+            best=jnp.where(improved, new_value, c.best),
+            since_best=since_best,
+            it=it,
+            status=_status(new_value, decrement, it, since_best, settings),
+            history_value=c.history_value.at[it].set(new_value),
+            history_decrement=c.history_decrement.at[it].set(decrement),
         )
 
-    g0norm = jnp.linalg.norm(g0)
-    zero = jnp.asarray(0)
-    carry = Carry(
-        z0,
-        state0,
-        v0,
-        g0norm,
-        v0,
-        zero,
-        zero,
-        status_of(v0, g0norm, zero, zero),
-        hist_v,
-        hist_g,
+    carry = _Carry(
+        x=start,
+        opt_state=optimiser.init(start),
+        hessian=h0_current,
+        value=v0,
+        decrement=d0,
+        best=v0,
+        since_best=zero,
+        it=zero,
+        status=_status(v0, d0, zero, zero, settings),
+        history_value=nan.at[0].set(v0),
+        history_decrement=nan.at[0].set(d0),
     )
-    carry = jax.lax.while_loop(cond, body, carry)
+    carry = jax.lax.while_loop(lambda c: c.status < 0, body, carry)
     return MinimiseResult(
-        x=x0 + precond @ carry.z,
+        x=to_x(carry.x),
         value=carry.value,
-        grad_norm=carry.gnorm,
+        decrement=carry.decrement,
         iterations=carry.it,
         status=carry.status,
-        history_value=carry.hist_v,
-        history_grad_norm=carry.hist_g,
+        history_value=carry.history_value,
+        history_decrement=carry.history_decrement,
     )

@@ -29,18 +29,19 @@ class OptimisationResult(eqx.Module):
     - `motion`: the optimal `BoomMotion`.
     - `criterion`: the criterion's value at the optimum (N m for `RMSTorque`).
     - `status`: a `jboom.Status` code; `converged` is `status == Status.CONVERGED`.
-    - `iterations`, `grad_norm`: iterations taken and the final preconditioned gradient norm.
+    - `iterations`, `decrement`: iterations taken and the final Newton decrement (the
+      convergence measure, see `jboom.minimise`).
     - `history`: the criterion after each iteration (NaN past `iterations`).
-    - `grad_norm_history`: the gradient norm after each iteration.
+    - `decrement_history`: the Newton decrement after each iteration.
     """
 
     motion: BoomMotion
     criterion: jax.Array
     status: jax.Array
     iterations: jax.Array
-    grad_norm: jax.Array
+    decrement: jax.Array
     history: jax.Array
-    grad_norm_history: jax.Array
+    decrement_history: jax.Array
 
     @property
     def converged(self):
@@ -73,9 +74,9 @@ def solve_motion(
         criterion=criterion.from_loss(params, result.value),
         status=result.status,
         iterations=result.iterations,
-        grad_norm=result.grad_norm,
+        decrement=result.decrement,
         history=criterion.from_loss(params, result.history_value),
-        grad_norm_history=result.history_grad_norm,
+        decrement_history=result.history_decrement,
     )
 
 

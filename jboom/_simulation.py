@@ -128,6 +128,7 @@ def integrate_frame(
     )
 
 
+@eqx.filter_jit
 def simulate(
     params: BoomParameters,
     motion: BoomMotion,
@@ -138,7 +139,8 @@ def simulate(
 ) -> Simulation:
     """Simulate both equations in boom-angle mode on `n_save` equally spaced times in [0, T].
 
-    `jit`/`vmap`/`grad`-friendly. It does not raise on solver failure (so that it can run under
+    Jitted (`frame_start`, `n_save` and `settings` are static); `vmap`/`grad`-friendly. It
+    does not raise on solver failure (so that it can run under
     `vmap`); call `check_simulation` on the result outside of `jit` for a clear error.
     """
     duration = motion.duration

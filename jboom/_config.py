@@ -1,0 +1,139 @@
+"""The configuration of one optimisation run, in the user's units (degrees at the edge, SI
+otherwise), as read from the command line or a JSON/TOML file and written beside the results."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import ParameterError
+from ._minimise import MinimiseSettings
+from ._parameters import BoomParameters
+from ._simulation import FRAME_STARTS
+from ._trajectory import Manoeuvre, SplineSpace
+
+__all__ = ["OptimizeConfig", "load_config_file"]
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizeConfig:
+    """Everything that determines a `jboom optimize` result. Defaults: the paper's case, T = 1 s.
+
+    Angles in degrees; everything else SI. `boom_inertia`/`frame_inertia` of `None` mean the
+    paper's formulas $J_1 = m_1 l_1^2/3$, $J_2 = m_2 l_2^2/3$; `frame_gravity_arm` of `None`
+    means $l_2$ as the paper writes (2b).
+    """
+
+    duration: float = 1.0
+    alpha_start: float = 45.0
+    alpha_end: float = 85.0
+    boom_mass: float = 300.0
+    frame_mass: float = 100.0
+    payload_mass: float = 900.0
+    boom_length: float = 4.0
+    frame_length: float = 2.0
+    gravity: float = 9.81
+    stiffness: float = 5e5
+    frame_rest_angle: float = 0.0
+    boom_inertia: float | None = None
+    frame_inertia: float | None = None
+    frame_gravity_arm: float | None = None
+    boom_mount: float = 0.5
+    frame_mount: float = 1.0
+    n_control: int = 20
+    degree: int = 5
+    frame_start: str = "zero"
+    max_iterations: int = 200
+    gtol: float = 1e-8
+    n_save: int = 1001
+
+    def __post_init__(self):
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if value is None:
+                continue
+            if field.name == "frame_start":
+                if value not in FRAME_STARTS:
+                    raise ParameterError(
+                        f"frame_start must be one of {FRAME_STARTS}, got {value!r}."
+                    )
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(
+                    f"{field.name} must be a number, got {value!r} ({type(value).__name__})."
+                )
+            if not math.isfinite(value):
+                raise ParameterError(f"{field.name} must be finite, got {value!r}.")
+        for name in ("n_control", "degree", "max_iterations", "n_save"):
+            if not isinstance(getattr(self, name), int):
+                raise ParameterError(f"{name} must be an integer, got {getattr(self, name)!r}.")
+        if self.n_save < 2:
+            raise ParameterError(f"n_save must be >= 2, got {self.n_save}.")
+        # Build the model objects once to run their checks now, before any work is done.
+        self.parameters()
+        self.manoeuvre()
+        self.space()
+        self.minimise_settings()
+
+    @classmethod
+    def from_mapping(cls, mapping: dict) -> OptimizeConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(mapping) - known)
+        if unknown:
+            raise ParameterError(
+                f"unknown configuration key(s) {unknown}; valid keys are {sorted(known)}."
+            )
+        return cls(**mapping)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def parameters(self) -> BoomParameters:
+        return BoomParameters(
+            boom_mass=self.boom_mass,
+            frame_mass=self.frame_mass,
+            payload_mass=self.payload_mass,
+            boom_length=self.boom_length,
+            frame_length=self.frame_length,
+            gravity=self.gravity,
+            stiffness=self.stiffness,
+            frame_rest_angle=np.deg2rad(self.frame_rest_angle),
+            boom_inertia=self.boom_inertia,
+            frame_inertia=self.frame_inertia,
+            frame_gravity_arm=self.frame_gravity_arm,
+            boom_mount=self.boom_mount,
+            frame_mount=self.frame_mount,
+        )
+
+    def manoeuvre(self) -> Manoeuvre:
+        return Manoeuvre(np.deg2rad(self.alpha_start), np.deg2rad(self.alpha_end), self.duration)
+
+    def space(self) -> SplineSpace:
+        return SplineSpace(n_control=self.n_control, degree=self.degree, ends="rest")
+
+    def minimise_settings(self) -> MinimiseSettings:
+        return MinimiseSettings(max_iterations=self.max_iterations, gtol=self.gtol)
+
+
+def load_config_file(path: str | Path) -> dict:
+    """Read a JSON or TOML configuration file into a mapping (not yet validated)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ParameterError(f"cannot read configuration file {path}: {error}") from error
+    try:
+        if path.suffix.lower() == ".toml":
+            data = tomllib.loads(text)
+        else:
+            data = json.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ParameterError(f"malformed configuration file {path}: {error}") from error
+    if not isinstance(data, dict):
+        raise ParameterError(f"configuration file {path} must hold a mapping of keys to values.")
+    return data

@@ -1,0 +1,61 @@
+"""Figures of a run (matplotlib with the Agg backend, rendered to PNG bytes)."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+__all__ = ["figure_png", "overview_figure", "pyplot"]
+
+
+def pyplot():
+    """`matplotlib.pyplot` on the non-interactive Agg backend (imported on first use)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def figure_png(fig, dpi: int = 110) -> bytes:
+    """Render `fig` to PNG bytes and close it."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    pyplot().close(fig)
+    return buffer.getvalue()
+
+
+#: (array name, scale to display units, axis label) of the overview's time panels.
+OVERVIEW_PANELS = (
+    ("alpha", np.rad2deg(1.0), "boom angle α (deg)"),
+    ("alpha_dot", 1.0, "α' (rad/s)"),
+    ("alpha_ddot", 1.0, "α'' (rad/s²)"),
+    ("torque", 1e-3, "drive torque M (kN m)"),
+    ("phi", np.rad2deg(1.0), "frame angle φ (deg)"),
+    ("psi", np.rad2deg(1.0), "relative angle ψ (deg)"),
+    ("rod_force", 1e-3, "rod force F1 (kN)"),
+)
+
+
+def overview_figure(arrays: dict[str, np.ndarray], title: str = ""):
+    """Eight panels: α, α', α'', M, φ, ψ, F1 against time (the paper's Figs. 2-8) and the
+    optimiser's convergence."""
+    plt = pyplot()
+    fig, axes = plt.subplots(4, 2, figsize=(10, 11))
+    for ax, (name, scale, label) in zip(axes.flat, OVERVIEW_PANELS, strict=False):
+        ax.plot(arrays["t"], scale * arrays[name], lw=1.5)
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    ax = axes.flat[-1]
+    history = np.asarray(arrays["history_criterion"])
+    ax.semilogy(np.abs(history - history[-1]) + np.finfo(float).tiny, marker="o", ms=3)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("criterion − final (N m)")
+    ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,97 @@
+"""One `jboom optimize` run: optimise, simulate both equations, check, summarise."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ._config import OptimizeConfig
+from ._criteria import RMSTorque
+from ._dynamics import check_geometry
+from ._errors import OptimisationError
+from ._optimise import OptimisationResult, optimise_motion
+from ._simulation import Simulation, SimulationSettings, check_simulation, simulate
+
+__all__ = ["OptimizeRun", "run_optimize"]
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizeRun:
+    """The outcome of one run: the optimiser's result, the simulation on a fine grid, and the
+    JSON summary."""
+
+    config: OptimizeConfig
+    result: OptimisationResult
+    simulation: Simulation
+    summary: dict
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        sim = self.simulation
+        fields = ("t", "alpha", "alpha_dot", "alpha_ddot", "psi", "phi", "phi_dot", "torque")
+        arrays = {name: np.asarray(getattr(sim, name)) for name in fields}
+        arrays["rod_force"] = np.asarray(sim.rod_force)
+        arrays["control_points"] = np.asarray(self.result.motion.coefficients)
+        iterations = int(self.result.iterations)
+        arrays["history_criterion"] = np.asarray(self.result.history)[: iterations + 1]
+        arrays["history_decrement"] = np.asarray(self.result.decrement_history)[: iterations + 1]
+        return arrays
+
+
+def _rms(values, t):
+    return float(np.sqrt(np.trapezoid(np.asarray(values) ** 2, np.asarray(t)) / float(t[-1])))
+
+
+def run_optimize(config: OptimizeConfig) -> OptimizeRun:
+    """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
+    params = config.parameters()
+    criterion = RMSTorque()
+    result = optimise_motion(
+        params, config.manoeuvre(), config.space(), criterion, config.minimise_settings()
+    )
+    if not bool(result.converged):
+        raise OptimisationError(
+            f"the optimiser did not converge in {config.max_iterations} iterations (status "
+            f"{int(result.status)}, Newton decrement {float(result.decrement):.3g} > gtol "
+            f"{config.gtol:g}). Raise --max-iterations, or loosen --gtol."
+        )
+    settings = SimulationSettings()
+    simulation = simulate(
+        params,
+        result.motion,
+        frame_start=config.frame_start,
+        n_save=config.n_save,
+        settings=settings,
+    )
+    check_simulation(simulation, settings)
+    check_geometry(params, simulation.psi, simulation.t)
+    sim = simulation
+    summary = {
+        "rms_torque": float(result.criterion),
+        "peak_torque": float(np.max(np.abs(sim.torque))),
+        "criterion": float(result.criterion),
+        "criterion_name": "rms_torque",
+        "duration": float(config.duration),
+        "converged": bool(result.converged),
+        "iterations": int(result.iterations),
+        "decrement": float(result.decrement),
+        "alpha_min": float(np.rad2deg(np.min(sim.alpha))),
+        "alpha_max": float(np.rad2deg(np.max(sim.alpha))),
+        "phi_min": float(np.rad2deg(np.min(sim.phi))),
+        "phi_max": float(np.rad2deg(np.max(sim.phi))),
+        "psi_min": float(np.rad2deg(np.min(sim.psi))),
+        "psi_max": float(np.rad2deg(np.max(sim.psi))),
+        "peak_rod_force": float(np.max(np.abs(sim.rod_force))),
+        "rms_rod_force": _rms(sim.rod_force, sim.t),
+        "frame_start": config.frame_start,
+        "mode": "boom",
+        "units": {
+            "rms_torque": "N m",
+            "peak_torque": "N m",
+            "duration": "s",
+            "alpha_min": "deg",
+            "phi_min": "deg",
+            "peak_rod_force": "N",
+        },
+    }
+    return OptimizeRun(config, result, simulation, summary)

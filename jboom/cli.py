@@ -1,0 +1,153 @@
+"""The `jboom` command line.
+
+`jboom optimize` optimises the boom's luffing motion (default: the paper's case, 45 deg -> 85 deg
+in 1 s, RMS torque criterion) and writes arrays, configuration, provenance and figures to the
+output folder. Errors in the input give a message naming the value and a non-zero exit status,
+and nothing is written.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from ._errors import JboomError
+
+#: Options of `jboom optimize` that map onto `OptimizeConfig` fields, with their help.
+_MODEL_OPTIONS = (
+    ("duration", float, "Duration T of the motion, s."),
+    ("alpha_start", float, "Start boom angle, degrees."),
+    ("alpha_end", float, "End boom angle, degrees."),
+    ("boom_mass", float, "Boom mass m1, kg."),
+    ("frame_mass", float, "Frame mass m2, kg."),
+    ("payload_mass", float, "Payload m at the boom tip, kg."),
+    ("boom_length", float, "Boom length l1, m."),
+    ("frame_length", float, "Frame length l2, m."),
+    ("gravity", float, "Gravity g, m/s^2."),
+    ("stiffness", float, "Base stiffness c, N/m."),
+    ("frame_rest_angle", float, "Frame rest angle phi0, degrees."),
+    ("boom_inertia", float, "Boom inertia J1, kg m^2 [default: m1 l1^2/3]."),
+    ("frame_inertia", float, "Frame inertia J2, kg m^2 [default: m2 l2^2/3]."),
+    ("frame_gravity_arm", float, "Arm of the frame's weight in (2b), m [default: l2]."),
+    ("boom_mount", float, "Cylinder mount on the boom a1, m."),
+    ("frame_mount", float, "Cylinder mount on the frame a2, m."),
+    ("n_control", int, "Number of B-spline control points."),
+    ("degree", int, "B-spline degree."),
+    ("max_iterations", int, "Optimiser iteration cap."),
+    ("gtol", float, "Convergence tolerance on the Newton decrement."),
+    ("n_save", int, "Number of saved time points."),
+)
+
+
+def _configure_jax() -> None:
+    """float64 everywhere (the library itself never changes JAX's global configuration)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+
+def _fail(error: Exception) -> None:
+    click.echo(f"Error: {error}", err=True)
+    sys.exit(1)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "show_default": True})
+@click.version_option(package_name="jboom")
+def main() -> None:
+    """jboom: optimal luffing motion of a crane boom on an elastic base."""
+
+
+def _model_options(function):
+    from ._config import OptimizeConfig
+
+    defaults = OptimizeConfig.__dataclass_fields__
+    for name, kind, help_text in reversed(_MODEL_OPTIONS):
+        default = defaults[name].default
+        function = click.option(
+            "--" + name.replace("_", "-"),
+            name,
+            type=kind,
+            default=default,
+            show_default=default is not None,
+            help=help_text,
+        )(function)
+    return function
+
+
+@main.command()
+@_model_options
+@click.option(
+    "--frame-start",
+    type=click.Choice(["zero", "equilibrium"]),
+    default="zero",
+    help="Frame start: phi(0) = phi0 (the paper) or static equilibrium under the load.",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="JSON or TOML file of configuration keys (command-line options override it).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("results/optimize"),
+    help="Output folder (replaced as a whole when the run succeeds).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+@click.option("--no-plots", is_flag=True, help="Do not draw figures.")
+@click.pass_context
+def optimize(ctx, config_file, out, as_json, no_plots, **options):
+    """Optimise the boom's motion for the minimum RMS drive torque (paper eq. 5)."""
+    from click.core import ParameterSource
+
+    try:
+        from ._config import OptimizeConfig, load_config_file
+
+        values = load_config_file(config_file) if config_file else {}
+        for name, value in options.items():
+            if name not in values or ctx.get_parameter_source(name) != ParameterSource.DEFAULT:
+                values[name] = value
+        config = OptimizeConfig.from_mapping(values)
+        _configure_jax()
+        from ._io import json_bytes, npz_bytes, write_directory
+        from ._provenance import provenance
+        from ._runs import run_optimize
+
+        run = run_optimize(config)
+        arrays = run.arrays()
+        files = {
+            "summary.json": json_bytes(run.summary),
+            "config.json": json_bytes(config.to_dict()),
+            "provenance.json": json_bytes(provenance()),
+            "arrays.npz": npz_bytes(arrays),
+        }
+        if not no_plots:
+            from ._plotting import figure_png, overview_figure
+
+            title = (
+                f"RMS-torque optimum: {config.alpha_start:g}° → {config.alpha_end:g}° in "
+                f"{config.duration:g} s, c = {config.stiffness:g} N/m"
+            )
+            files["overview.png"] = figure_png(overview_figure(arrays, title))
+        write_directory(out, files)
+    except (JboomError, OSError) as error:
+        _fail(error)
+    summary = dict(run.summary, output_dir=str(out), files=sorted(files))
+    if as_json:
+        import json
+
+        click.echo(json.dumps(summary))
+    else:
+        s = summary
+        click.echo(
+            f"RMS torque {s['rms_torque']:.2f} N m (peak {s['peak_torque']:.0f} N m), "
+            f"converged in {s['iterations']} iterations; frame angle "
+            f"{s['phi_min']:.3f}..{s['phi_max']:.3f} deg. Results in {out}/"
+        )
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

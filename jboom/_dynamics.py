@@ -73,14 +73,18 @@ def rod_force(params: BoomParameters, torque, psi):
     return torque / lever
 
 
-def static_frame_angle(params: BoomParameters, alpha, *, newton_steps: int = 8):
+def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
     """The frame's static equilibrium $\\varphi_{eq}(\\alpha)$ under the holding torque of a boom
     at rest at angle `alpha`: the root of (2b) with $\\ddot\\varphi = 0$,
 
-    $$0 = -S\\cos\\alpha - m_2 g\\,\\mathrm{arm}\\cos\\varphi - c l_2^2 (\\varphi - \\varphi_0),$$
+    $$r(\\varphi) = -S\\cos\\alpha - w\\cos\\varphi - k (\\varphi - \\varphi_0) = 0,
+    \\qquad k = c l_2^2,\\; w = m_2 g\\,\\mathrm{arm},$$
 
-    solved exactly by Newton's method from the linearised root (not only linearised).
-    The root is unique because $c l_2^2 > m_2 g\\,\\mathrm{arm}$ (checked by `BoomParameters`).
+    solved exactly (not only linearised). Since $k > w$ (checked by `BoomParameters`), $r$ is
+    strictly decreasing and its root lies in the bracket
+    $\\varphi_0 + [(-S\\cos\\alpha - w)/k,\\; (-S\\cos\\alpha + w)/k]$. A safeguarded Newton
+    iteration (a Newton step where it stays inside the shrinking bracket, bisection otherwise)
+    converges for every admissible stiffness, quadratically for stiff bases.
     Derivatives use the implicit function theorem (`jax.lax.custom_root`).
     """
     alpha = jnp.asarray(alpha, dtype=params.stiffness.dtype)
@@ -91,17 +95,28 @@ def static_frame_angle(params: BoomParameters, alpha, *, newton_steps: int = 8):
     def residual(phi):
         return -holding_torque(params, alpha) - w * jnp.cos(phi) - k * (phi - phi0)
 
-    def newton(f, guess):
-        def step(_, phi):
-            return phi - f(phi) / jax.grad(lambda p: jnp.sum(f(p)))(phi)
+    def safeguarded_newton(f, guess):
+        offset = -holding_torque(params, alpha) / k
+        lo, hi = phi0 + offset - w / k, phi0 + offset + w / k
 
-        return jax.lax.fori_loop(0, newton_steps, step, guess)
+        def step(_, state):
+            phi, lo, hi = state
+            r = f(phi)
+            lo = jnp.where(r > 0, phi, lo)  # r decreasing: r > 0 means the root is above
+            hi = jnp.where(r < 0, phi, hi)
+            slope = -k + w * jnp.sin(phi)
+            newton = phi - r / slope
+            inside = (newton > lo) & (newton < hi)
+            return jnp.where(inside, newton, 0.5 * (lo + hi)), lo, hi
+
+        phi, _, _ = jax.lax.fori_loop(0, iterations, step, (guess, lo, hi))
+        return phi
 
     def tangent_solve(g, y):
         return y / jax.grad(lambda p: jnp.sum(g(p)))(jnp.zeros_like(y))
 
     linear = phi0 + (-holding_torque(params, alpha) - w * jnp.cos(phi0)) / k
-    return jax.lax.custom_root(residual, linear, newton, tangent_solve)
+    return jax.lax.custom_root(residual, linear, safeguarded_newton, tangent_solve)
 
 
 def frame_natural_frequency(params: BoomParameters, mode: str = "boom"):

@@ -12,6 +12,7 @@ import warnings
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._criteria import RMSTorque
@@ -56,26 +57,42 @@ def solve_motion(
     settings: MinimiseSettings = MinimiseSettings(),
     initial_free=None,
 ) -> OptimisationResult:
-    """The pure optimisation (no checks, no exceptions): `jit`- and `vmap`-friendly.
+    """The pure optimisation (no checks, no exceptions): `jit`-, `vmap`- and `grad`-friendly.
 
     Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
     points.
+
+    Derivatives with respect to `params` and `manoeuvre` (a design sensitivity) do not
+    differentiate the iterations: the optimum $x^*(\\theta)$ is a root of
+    $\\nabla_x f(x, \\theta) = 0$, so `jax.lax.custom_root` applies the implicit function
+    theorem, $\\partial x^*/\\partial\\theta = -H^{-1} \\partial_\\theta \\nabla_x f$, and the
+    criterion's derivative reduces to the envelope theorem's $\\partial_\\theta f(x^*, \\theta)$.
     """
     if initial_free is None:
         initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
         initial_free = space.free_part(initial)
 
-    def loss(free):
+    def loss_at(free, params, manoeuvre):
         return criterion.loss(params, space.motion(free, manoeuvre))
 
-    result = minimise(loss, initial_free, settings)
+    constants = jax.lax.stop_gradient((params, manoeuvre, initial_free))
+    result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings)
+
+    def gradient(free):
+        return jax.grad(loss_at)(free, params, manoeuvre)
+
+    def tangent_solve(linear, rhs):
+        return jnp.linalg.solve(jax.jacobian(linear)(rhs), rhs)
+
+    free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
+    value = loss_at(free, params, manoeuvre)
     return OptimisationResult(
-        motion=space.motion(result.x, manoeuvre),
-        criterion=criterion.from_loss(params, result.value),
+        motion=space.motion(free, manoeuvre),
+        criterion=criterion.from_loss(params, value),
         status=result.status,
         iterations=result.iterations,
         decrement=result.decrement,
-        history=criterion.from_loss(params, result.history_value),
+        history=criterion.from_loss(constants[0], result.history_value),
         decrement_history=result.history_decrement,
     )
 

@@ -35,12 +35,19 @@ paper's (8).) The RMS torque, eq. (5), is $\sqrt{I/T}$.
 
 ## Numerical method
 
-* **Time scaling.** The boundary-value problem is solved in the dimensionless time $s = t/T \in [0, 1]$
-  with state $y = [\alpha, \alpha_s, \alpha_{ss}, \alpha_{sss}]$, where $\alpha_s = T\dot\alpha$, etc.
-  Eq. (8) keeps its form with $k$ replaced by the dimensionless $K = kT^2 = S T^2 / J$:
-  $\alpha_{ssss} = 2K\alpha_{ss}\sin\alpha + K\alpha_s^2\cos\alpha + K^2\sin\alpha\cos\alpha$.
-  All state components are then $O(\alpha_T - \alpha_0)$-sized for moderate $K$, which keeps
-  `solve_bvp`'s mixed absolute/relative residual measure balanced across the components.
+* **Time scaling.** The boundary-value problem is solved in the dimensionless time
+  $\sigma = t/\theta \in [0, L]$, with the time unit $\theta = \min(T, \sqrt{J/S})$ and $L = T/\theta$,
+  for the state $y = [\alpha, \alpha_\sigma, \alpha_{\sigma\sigma}, \alpha_{\sigma\sigma\sigma}]$.
+  Eq. (8) keeps its form with $k$ replaced by the dimensionless $\rho = k\theta^2 \le 1$:
+  $\alpha_{\sigma\sigma\sigma\sigma} = 2\rho\,\alpha_{\sigma\sigma}\sin\alpha
+  + \rho\,\alpha_\sigma^2\cos\alpha + \rho^2\sin\alpha\cos\alpha$.
+  For short moves ($T\sqrt{S/J} \le 1$) this is $s = t/T \in [0, 1]$; for long moves the time unit is
+  the natural time $\sqrt{J/S}$ of the gravity term. Either way all state components stay of the size
+  of $\alpha_T - \alpha_0$, which keeps `solve_bvp`'s relative residual measure and its collocation
+  matrices well balanced. (Scaling by $T$ alone works for short moves but, from about
+  $T = 6$ s with the paper's values and `tol=1e-10`, the third derivative is $\sim 10^3$ times
+  the angle, and `solve_bvp`'s mesh refinement stalls in round-off and runs into `max_nodes`;
+  with this scaling it converges up to at least $T = 10$ s, with fewer nodes.)
 * **Solver.** `scipy.integrate.solve_bvp` (4th-order Lobatto IIIA collocation with mesh adaption),
   with the analytic Jacobians `fun_jac` and `bc_jac`. The initial guess is the quintic rest-to-rest
   polynomial $\alpha_0 + (\alpha_T - \alpha_0)(10s^3 - 15s^4 + 6s^5)$ and its derivatives.

@@ -1,0 +1,120 @@
+"""The command line: JSON summary, written files, bad input (clear error, exit != 0, nothing
+written)."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from jboom.cli import main
+
+REQUIRED_KEYS = {
+    "rms_torque",
+    "peak_torque",
+    "duration",
+    "converged",
+    "iterations",
+    "alpha_min",
+    "alpha_max",
+    "phi_min",
+    "phi_max",
+}
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "paper"
+    result = CliRunner().invoke(main, ["optimize", "--json", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout), out
+
+
+def test_json_summary_has_the_documented_keys(paper_run):
+    summary, _ = paper_run
+    assert REQUIRED_KEYS <= set(summary)
+    assert summary["converged"] is True
+    assert summary["duration"] == 1.0
+    assert summary["alpha_min"] == pytest.approx(45.0, abs=1e-9)
+    assert summary["alpha_max"] == pytest.approx(85.0, abs=1e-9)
+    # The design notes' reference value (solve_bvp at tol 1e-10): 50442.08 N m.
+    assert summary["rms_torque"] == pytest.approx(50442.08, abs=0.01)
+    assert summary["peak_torque"] >= summary["rms_torque"]
+    assert summary["phi_min"] < 0 < summary["phi_max"]
+
+
+def test_output_folder_holds_arrays_config_provenance_figure(paper_run):
+    summary, out = paper_run
+    names = {p.name for p in out.iterdir()}
+    assert {"summary.json", "config.json", "provenance.json", "arrays.npz", "overview.png"} <= names
+    config = json.loads((out / "config.json").read_text())
+    assert config["stiffness"] == 5e5 and config["frame_start"] == "zero"
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["packages"]["jax"] and "git_revision" in provenance
+    arrays = np.load(out / "arrays.npz")
+    t, torque = arrays["t"], arrays["torque"]
+    rms = np.sqrt(np.trapezoid(torque**2, t) / t[-1])
+    assert rms == pytest.approx(summary["rms_torque"], rel=1e-5)
+    np.testing.assert_allclose(arrays["psi"], arrays["alpha"] - arrays["phi"], atol=1e-15)
+    assert (out / "overview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_options_and_config_file(tmp_path):
+    config = tmp_path / "case.toml"
+    config.write_text("duration = 3.0\nn_control = 16\nframe_start = 'equilibrium'\n")
+    out = tmp_path / "out"
+    args = ["optimize", "--config", str(config), "--alpha-end", "80", "--no-plots"]
+    result = CliRunner().invoke(main, [*args, "--json", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary["duration"] == 3.0 and summary["frame_start"] == "equilibrium"
+    # A slow move overshoots the target a little (the paper's remark); it ends exactly there.
+    assert summary["alpha_max"] >= 80.0
+    alpha = np.load(out / "arrays.npz")["alpha"]
+    assert np.rad2deg(alpha[-1]) == pytest.approx(80.0, abs=1e-12)
+    assert json.loads((out / "config.json").read_text())["n_control"] == 16
+    assert not (out / "overview.png").exists()
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--payload-mass", "-5"], "payload_mass"),
+        (["--boom-mass", "0"], "boom_mass"),
+        (["--boom-length", "-4"], "boom_length"),
+        (["--stiffness", "0"], "stiffness"),
+        (["--duration", "0"], "duration"),
+        (["--alpha-start", "60", "--alpha-end", "60"], "equal"),
+        (["--n-control", "4"], "n_control"),
+        (["--stiffness", "nan"], "finite"),
+        (["--boom-mount", "0"], "boom_mount"),
+        (["--alpha-start", "-10", "--alpha-end", "190"], "singular"),
+        (["--max-iterations", "0"], "max_iterations"),
+    ],
+)
+def test_bad_input_fails_clearly_and_writes_nothing(tmp_path, args, needle):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(main, ["optimize", *args, "--out", str(out), "--no-plots"])
+    assert result.exit_code != 0
+    assert needle in result.output
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # no partial staging folder either
+
+
+def test_malformed_config_file(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    result = CliRunner().invoke(main, ["optimize", "--config", str(bad), "--out", "x"])
+    assert result.exit_code != 0 and "malformed" in result.output
+    unknown = tmp_path / "unknown.json"
+    unknown.write_text('{"stifness": 1e6}')
+    result = CliRunner().invoke(main, ["optimize", "--config", str(unknown), "--out", "x"])
+    assert result.exit_code != 0 and "stifness" in result.output
+
+
+def test_unconverged_run_is_an_error(tmp_path):
+    out = tmp_path / "out"
+    args = ["optimize", "--max-iterations", "1", "--gtol", "1e-30", "--out", str(out)]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code != 0 and "converge" in result.output
+    assert not out.exists()

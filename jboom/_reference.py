@@ -61,11 +61,13 @@ paper's (8).) The RMS torque, eq. (5), is $\sqrt{I/T}$.
   `RMSTorqueBVPSolution.rms_torque_error_estimate`.
 
   Verified for the paper's case (45 deg -> 85 deg, T = 1 s and 3 s): at `tol=1e-10` the interpolant
-  quadrature agrees with the RK4-propagated quadrature, with `tol=1e-8`, with a solve at `tol=1e-12`
-  (600k nodes), and with a high-accuracy single-shooting solution (DOP853, rtol 1e-13) to about
-  1e-13 relative or better, so no extra mesh refinement is needed at the default tolerance.
-  `solve_bvp` cannot reach `tol` much below ~1e-11 (round-off in the collocation residual), in which
-  case it runs into `max_nodes` and a `RuntimeError` is raised.
+  quadrature agrees with the RK4-propagated quadrature, with a solve at `tol=1e-11` and with a
+  high-accuracy single-shooting solution (DOP853, rtol 1e-13, Newton on the two unknown initial
+  derivatives; see `tests/test_reference.py`) to about 1e-14 relative (a solve at `tol=1e-8` is
+  within ~3e-12), so no extra mesh refinement is needed at the default tolerance. (The criterion is stationary at the optimum, and
+  the interpolant error at `tol=1e-10` is ~1e-13 rad in the angle.) `solve_bvp` cannot reach `tol`
+  much below ~1e-11: the collocation residual then stalls in round-off, the mesh is refined without
+  end, and a `RuntimeError` (`max_nodes` exceeded) is raised.
 """
 
 from __future__ import annotations
@@ -118,24 +120,29 @@ def euler_poisson_fourth_derivative(alpha, d1, d2, ratio):
     \alpha^{(4)} = 2k\,\ddot\alpha\sin\alpha + k\,\dot\alpha^2\cos\alpha + k^2\sin\alpha\cos\alpha .
     $$
 
-    With `ratio = S / J` (units 1/s^2) and physical-time derivatives `d1`, `d2` this is eq. (8) in $t$;
-    with `ratio = K = S T^2 / J` and derivatives with respect to $s = t/T$ it is the scaled form that
-    the solver integrates (the equation is invariant in form under $t = sT$).
+    With `ratio = k = S / J` (units 1/s^2) and physical-time derivatives `d1`, `d2` this is eq. (8)
+    in $t$. With `ratio = rho = k theta^2` and derivatives with respect to $\sigma = t/\theta$ it is
+    the scaled form that the solver integrates (eq. (8) keeps its form under $t = \theta\sigma$).
     """
     sa = np.sin(alpha)
     ca = np.cos(alpha)
     return 2.0 * ratio * d2 * sa + ratio * d1**2 * ca + ratio**2 * sa * ca
 
 
-def _ode(s, y, ratio):
-    """First-order system y' = f(y) of eq. (8) in scaled time; y = [a, a', a'', a''']."""
-    del s
+def _time_unit(duration: float, inertia: float, static_moment: float) -> float:
+    """The solver's time unit theta = min(T, sqrt(J / S)) (see the module docstring)."""
+    return min(duration, math.sqrt(inertia / static_moment))
+
+
+def _ode(x, y, ratio):
+    """First-order form y' = f(y) of eq. (8) in scaled time, y = [a, a_s, a_ss, a_sss]."""
+    del x
     return np.array([y[1], y[2], y[3], euler_poisson_fourth_derivative(y[0], y[1], y[2], ratio)])
 
 
-def _ode_jacobian(s, y, ratio):
+def _ode_jacobian(x, y, ratio):
     """Analytic Jacobian df/dy of `_ode`, shape (4, 4, n) for y of shape (4, n)."""
-    del s
+    del x
     a, a1, a2 = y[0], y[1], y[2]
     sa = np.sin(a)
     ca = np.cos(a)
@@ -170,26 +177,46 @@ def _gauss_points(mesh):
     return pts, wts
 
 
-def _scaled_torque(y, inertia, static_moment, duration):
-    """Eq. (4) from the scaled state: M = J a_ss / T^2 + S cos a."""
-    return inertia * y[2] / duration**2 + static_moment * np.cos(y[0])
+def _scaled_torque(y, inertia, static_moment, theta):
+    """Eq. (4) from the scaled state: M = J a_ss / theta^2 + S cos a."""
+    return inertia * y[2] / theta**2 + static_moment * np.cos(y[0])
 
 
-def _check_positive(name, value):
+def _propagated_mean_square(y_nodes, mesh, pts, wts, ratio, inertia, static_moment, theta):
+    """Integral of M^2 d(sigma) with the Gauss-point states integrated from each interval's left node.
+
+    RK4 runs through the Gauss points of all intervals simultaneously. The number of substeps per
+    gap keeps `gap * rate` below 1e-3, where `rate` bounds the moduli of the eigenvalues of the
+    linearised equation at the nodes (Fujiwara's bound for the roots of
+    lambda^4 = J30 + J31 lambda + J32 lambda^2), so that the RK4 error is far below the level the
+    check is meant to resolve.
+    """
+    gaps = np.diff(np.concatenate([mesh[:-1, None], pts], axis=1), axis=1)  # (n_int, N_GAUSS)
+    jac = _ode_jacobian(None, y_nodes, ratio)
+    rate = 1.0 + float(
+        np.max(
+            2.0 * np.abs(jac[3, 0]) ** 0.25
+            + 2.0 * np.abs(jac[3, 1]) ** (1.0 / 3.0)
+            + 2.0 * np.abs(jac[3, 2]) ** 0.5
+        )
+    )
+    n_sub = min(64, max(1, math.ceil(float(np.max(gaps)) * rate / 1e-3)))
+    y = np.array(y_nodes, dtype=float)
+    total = 0.0
+    for j in range(pts.shape[1]):
+        y = _rk4_propagate(y, ratio, gaps[:, j], n_sub)
+        m_j = _scaled_torque(y, inertia, static_moment, theta)
+        total += float(np.sum(wts[:, j] * m_j**2))
+    return total
+
+
+def _check_real(name, value, *, positive):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value!r}")
-    if value <= 0:
+    if positive and value <= 0:
         raise ValueError(f"{name} must be positive, got {value!r}")
-    return float(value)
-
-
-def _check_finite(name, value):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
     return float(value)
 
 
@@ -217,17 +244,18 @@ class RMSTorqueBVPSolution:
     n_nodes : int
         Number of nodes of the final mesh.
     sol : object
-        scipy's `solve_bvp` result. **Its independent variable is the scaled time** $s = t/T$ and its
-        state is $[\alpha, \alpha_s, \alpha_{ss}, \alpha_{sss}]$ with $\alpha_s = T\dot\alpha$, etc.;
-        use `alpha(t, derivative)` for physical units.
+        scipy's `solve_bvp` result. **Its independent variable is the scaled time**
+        $\sigma = t/\theta \in [0, T/\theta]$, $\theta$ = `time_unit` $= \min(T, \sqrt{J/S})$, and its
+        state is $[\alpha, \alpha_\sigma, \alpha_{\sigma\sigma}, \alpha_{\sigma\sigma\sigma}]$ with
+        $\alpha_\sigma = \theta\dot\alpha$, etc. Use `alpha(t, derivative)` for physical units.
     inertia : float
         $J = J_1 + m l_1^2$ in kg m^2.
     static_moment : float
         $S = (m + m_1/2) g l_1$ in N m.
     rms_torque_error_estimate : float
-        $|M_{rms} - M_{rms}^{RK4}|$, where $M_{rms}^{RK4}$ uses the same quadrature but with the state
-        at the Gauss points propagated from the mesh nodes by RK4, independently of the cubic
-        interpolant. A consistency check of the interpolant, not a rigorous bound.
+        $|M_{rms} - M_{rms}^{RK4}|$ (N m), where $M_{rms}^{RK4}$ uses the same quadrature but with the
+        state at the Gauss points propagated from the mesh nodes by RK4, independently of the cubic
+        interpolant. A consistency check of the interpolant, not a rigorous error bound.
     """
 
     duration: float
@@ -240,42 +268,45 @@ class RMSTorqueBVPSolution:
     rms_torque_error_estimate: float = float("nan")
 
     @property
-    def _ratio(self) -> float:
-        return self.static_moment / self.inertia
+    def time_unit(self) -> float:
+        r"""The solver's time unit $\theta = \min(T, \sqrt{J/S})$ in seconds."""
+        return _time_unit(self.duration, self.inertia, self.static_moment)
 
     def _state(self, t):
         t = np.asarray(t, dtype=float)
-        slack = 1e-12 * self.duration
-        if np.any(~np.isfinite(t)) or np.any(t < -slack) or np.any(t > self.duration + slack):
-            raise ValueError(f"t must lie in [0, duration={self.duration!r}]")
-        s = np.clip(t / self.duration, 0.0, 1.0)
-        return self.sol.sol(s.ravel()).reshape((4,) + t.shape)
+        T = self.duration
+        slack = 1e-12 * T
+        if not np.all(np.isfinite(t)) or np.any(t < -slack) or np.any(t > T + slack):
+            raise ValueError(f"t must lie in [0, duration={T!r}]")
+        theta = self.time_unit
+        sigma = np.clip(t, 0.0, T) / theta
+        return self.sol.sol(sigma.ravel()).reshape((4,) + t.shape), theta
 
     def alpha(self, t, derivative: int = 0) -> np.ndarray:
         r"""Boom angle $\alpha(t)$ (rad) or its `derivative`-th time derivative, `derivative` in 0..4.
 
-        Derivatives 0..3 come from the state $y = [\alpha, \dot\alpha, \ddot\alpha, \dddot\alpha]$ of
-        the solution (rescaled from $s = t/T$ by $T^{-d}$); derivative 4 is evaluated from eq. (8),
+        `t` (s) must lie in $[0, T]$. Derivatives 0..3 come from the solution's state
+        $[\alpha, \dot\alpha, \ddot\alpha, \dddot\alpha]$ (rescaled from $\sigma$ to $t$ by
+        $\theta^{-d}$); derivative 4 is evaluated from eq. (8),
         $\alpha^{(4)} = 2k\ddot\alpha\sin\alpha + k\dot\alpha^2\cos\alpha + k^2\sin\alpha\cos\alpha$.
         """
         if isinstance(derivative, bool) or derivative not in (0, 1, 2, 3, 4):
             raise ValueError(f"derivative must be one of 0, 1, 2, 3, 4, got {derivative!r}")
-        y = self._state(t)
-        T = self.duration
+        y, theta = self._state(t)
         if derivative < 4:
-            return y[derivative] / T**derivative
-        return euler_poisson_fourth_derivative(y[0], y[1] / T, y[2] / T**2, self._ratio)
+            return y[derivative] / theta**derivative
+        k = self.static_moment / self.inertia
+        return euler_poisson_fourth_derivative(y[0], y[1] / theta, y[2] / theta**2, k)
 
     def torque(self, t) -> np.ndarray:
-        r"""Drive torque, eq. (4): $M = J\ddot\alpha + S\cos\alpha$ (N m)."""
-        y = self._state(t)
-        return _scaled_torque(y, self.inertia, self.static_moment, self.duration)
+        r"""Drive torque, eq. (4): $M = J\ddot\alpha + S\cos\alpha$ (N m), `t` in $[0, T]$."""
+        y, theta = self._state(t)
+        return _scaled_torque(y, self.inertia, self.static_moment, theta)
 
     def torque_rate(self, t) -> np.ndarray:
-        r"""Torque rate $\dot M = J\dddot\alpha - S\dot\alpha\sin\alpha$ (N m / s)."""
-        y = self._state(t)
-        T = self.duration
-        return self.inertia * y[3] / T**3 - self.static_moment * (y[1] / T) * np.sin(y[0])
+        r"""Torque rate $\dot M = J\dddot\alpha - S\dot\alpha\sin\alpha$ (N m / s), `t` in $[0, T]$."""
+        y, theta = self._state(t)
+        return self.inertia * y[3] / theta**3 - self.static_moment * (y[1] / theta) * np.sin(y[0])
 
 
 def solve_rms_torque_bvp(
@@ -295,7 +326,7 @@ def solve_rms_torque_bvp(
     $\alpha(0) = \alpha_0$, $\dot\alpha(0) = 0$, $\alpha(T) = \alpha_T$, $\dot\alpha(T) = 0$, by solving
     its necessary condition (8),
     $\alpha^{(4)} - 2k\ddot\alpha\sin\alpha - k\dot\alpha^2\cos\alpha - k^2\sin\alpha\cos\alpha = 0$,
-    $k = S/J$, in scaled time $s = t/T$ (see the module docstring).
+    $k = S/J$, in the scaled time $\sigma = t/\theta$ (see the module docstring).
 
     Parameters
     ----------
@@ -308,38 +339,43 @@ def solve_rms_torque_bvp(
     alpha_start, alpha_end : float
         Boundary angles $\alpha_0$, $\alpha_T$ (rad).
     tol : float
-        `solve_bvp` residual tolerance (default 1e-10; values much below ~1e-11 are not reachable
-        in double precision).
+        `solve_bvp` relative residual tolerance (default 1e-10). Values much below ~1e-11 are not
+        reachable in double precision (`solve_bvp` then runs into `max_nodes`).
     max_nodes : int
         `solve_bvp`'s node limit.
     n_initial_nodes : int
         Nodes of the uniform initial mesh carrying the quintic initial guess.
 
+    Returns
+    -------
+    RMSTorqueBVPSolution
+
     Raises
     ------
     ValueError
-        Non-positive or non-finite `inertia`, `static_moment`, `duration` or `tol`, non-finite angles,
-        bad node counts.
+        Non-positive or non-finite `inertia`, `static_moment`, `duration` or `tol`; non-finite
+        angles; bad node counts. The message names the offending value.
     RuntimeError
-        If `solve_bvp` does not converge (message and max residual included).
+        If `solve_bvp` does not converge (its message and the max residual are included).
     """
-    inertia = _check_positive("inertia", inertia)
-    static_moment = _check_positive("static_moment", static_moment)
-    duration = _check_positive("duration", duration)
-    alpha_start = _check_finite("alpha_start", alpha_start)
-    alpha_end = _check_finite("alpha_end", alpha_end)
-    tol = _check_positive("tol", tol)
+    inertia = _check_real("inertia", inertia, positive=True)
+    static_moment = _check_real("static_moment", static_moment, positive=True)
+    duration = _check_real("duration", duration, positive=True)
+    a0 = _check_real("alpha_start", alpha_start, positive=False)
+    a1 = _check_real("alpha_end", alpha_end, positive=False)
+    tol = _check_real("tol", tol, positive=True)
     n_initial_nodes = _check_int("n_initial_nodes", n_initial_nodes, 3)
     max_nodes = _check_int("max_nodes", max_nodes, n_initial_nodes)
 
-    ratio = static_moment * duration**2 / inertia  # K = S T^2 / J
-    a0, a1 = alpha_start, alpha_end
+    theta = _time_unit(duration, inertia, static_moment)
+    length = duration / theta  # sigma in [0, length], length >= 1
+    ratio = static_moment * theta**2 / inertia  # rho = k theta^2 <= 1
 
-    def fun(s, y):
-        return _ode(s, y, ratio)
+    def fun(x, y):
+        return _ode(x, y, ratio)
 
-    def fun_jac(s, y):
-        return _ode_jacobian(s, y, ratio)
+    def fun_jac(x, y):
+        return _ode_jacobian(x, y, ratio)
 
     def bc(ya, yb):
         return np.array([ya[0] - a0, ya[1], yb[0] - a1, yb[1]])
@@ -352,20 +388,21 @@ def solve_rms_torque_bvp(
     def bc_jac(ya, yb):
         return bc_a, bc_b
 
-    # Quintic rest-to-rest initial guess and its s-derivatives.
-    s = np.linspace(0.0, 1.0, n_initial_nodes)
+    # Quintic rest-to-rest initial guess a0 + d q(s), s = sigma / length, and its sigma-derivatives.
+    x = np.linspace(0.0, length, n_initial_nodes)
+    s = x / length
     d = a1 - a0
     y_guess = np.array(
         [
             a0 + d * (10 * s**3 - 15 * s**4 + 6 * s**5),
-            d * (30 * s**2 - 60 * s**3 + 30 * s**4),
-            d * (60 * s - 180 * s**2 + 120 * s**3),
-            d * (60 - 360 * s + 360 * s**2),
+            d * (30 * s**2 - 60 * s**3 + 30 * s**4) / length,
+            d * (60 * s - 180 * s**2 + 120 * s**3) / length**2,
+            d * (60 - 360 * s + 360 * s**2) / length**3,
         ]
     )
 
     res = solve_bvp(
-        fun, bc, s, y_guess, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol, max_nodes=max_nodes
+        fun, bc, x, y_guess, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol, max_nodes=max_nodes
     )
     max_residual = float(np.max(res.rms_residuals))
     if not res.success:
@@ -374,18 +411,19 @@ def solve_rms_torque_bvp(
             f"(max rms residual {max_residual:.3e}, tol {tol:.1e}, {res.x.size} nodes)"
         )
 
-    # Torque integral: composite Gauss-Legendre on the final mesh, state from the interpolant.
+    # (1/T) int_0^T M^2 dt = (1/length) int_0^length M^2 dsigma: composite Gauss-Legendre on the
+    # final mesh, with the state from the solver's interpolant.
     mesh = res.x
     pts, wts = _gauss_points(mesh)
     y_gauss = res.sol(pts.ravel())
-    m_interp = _scaled_torque(y_gauss, inertia, static_moment, duration).reshape(pts.shape)
-    mean_sq = float(np.sum(wts * m_interp**2))  # (1/T) int_0^T M^2 dt = int_0^1 M^2 ds
-    rms = math.sqrt(mean_sq)
+    m_gauss = _scaled_torque(y_gauss, inertia, static_moment, theta).reshape(pts.shape)
+    rms = math.sqrt(float(np.sum(wts * m_gauss**2)) / length)
 
-    # A-posteriori check: state at the Gauss points propagated from the mesh nodes by RK4.
-    rms_check = _propagated_rms(
-        res.y[:, :-1], mesh, pts, wts, ratio, inertia, static_moment, duration
+    # A-posteriori check of the interpolant: Gauss-point states propagated from the nodes by RK4.
+    check = _propagated_mean_square(
+        res.y[:, :-1], mesh, pts, wts, ratio, inertia, static_moment, theta
     )
+    rms_check = math.sqrt(check / length)
 
     return RMSTorqueBVPSolution(
         duration=duration,
@@ -397,31 +435,3 @@ def solve_rms_torque_bvp(
         static_moment=static_moment,
         rms_torque_error_estimate=abs(rms - rms_check),
     )
-
-
-def _propagated_rms(y_nodes, mesh, pts, wts, ratio, inertia, static_moment, duration):
-    """RMS torque with the Gauss-point states integrated from the left node of each interval.
-
-    RK4 is run through the Gauss points of all intervals simultaneously. The number of substeps
-    per gap keeps `gap * rate` below 1e-3, where `rate` bounds the moduli of the eigenvalues of the
-    linearised equation at the nodes (Fujiwara's bound for the roots of
-    lambda^4 = J30 + J31 lambda + J32 lambda^2), so that the RK4 error is far below the level the
-    check is meant to resolve.
-    """
-    gaps = np.diff(np.concatenate([mesh[:-1, None], pts], axis=1), axis=1)  # (n_int, N_GAUSS)
-    jac = _ode_jacobian(None, y_nodes, ratio)
-    rate = 1.0 + float(
-        np.max(
-            2.0 * np.abs(jac[3, 0]) ** 0.25
-            + 2.0 * np.abs(jac[3, 1]) ** (1.0 / 3.0)
-            + 2.0 * np.abs(jac[3, 2]) ** 0.5
-        )
-    )
-    n_sub = min(64, max(1, math.ceil(float(np.max(gaps)) * rate / 1e-3)))
-    y = y_nodes.copy()
-    mean_sq = 0.0
-    for j in range(pts.shape[1]):
-        y = _rk4_propagate(y, ratio, gaps[:, j], n_sub)
-        m_j = _scaled_torque(y, inertia, static_moment, duration)
-        mean_sq += float(np.sum(wts[:, j] * m_j**2))
-    return math.sqrt(mean_sq)

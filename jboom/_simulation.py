@@ -21,9 +21,11 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._dynamics import (
     boom_torque,
+    cylinder_length,
     frame_acceleration,
     rod_force,
     static_frame_angle,
@@ -66,7 +68,8 @@ _SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.
 class Simulation(eqx.Module):
     """Time histories on the grid `t` (s): boom angle `alpha`, its derivatives, relative angle
     `psi` = alpha - phi, frame angle `phi` and rate `phi_dot` (rad, rad/s), drive torque `torque`
-    (N m), rod force `rod_force` (N), and diffrax's `result` code."""
+    (N m), rod force `rod_force` (N), the cylinder's length (m), whether the solver succeeded,
+    diffrax's `result` code and its number of steps."""
 
     t: jax.Array
     alpha: jax.Array
@@ -77,6 +80,8 @@ class Simulation(eqx.Module):
     phi_dot: jax.Array
     torque: jax.Array
     rod_force: jax.Array
+    cylinder_length: jax.Array
+    succeeded: jax.Array
     result: diffrax.RESULTS
     num_steps: jax.Array
 
@@ -167,14 +172,17 @@ def simulate(
         phi_dot=phi_dot,
         torque=torque,
         rod_force=rod_force(params, torque, psi),
+        cylinder_length=cylinder_length(params, psi),
+        succeeded=sol.result == diffrax.RESULTS.successful,
         result=sol.result,
         num_steps=sol.stats["num_steps"],
     )
 
 
 def check_simulation(sim: Simulation, settings: SimulationSettings = SimulationSettings()):
-    """Raise `SimulationError` with a clear message if the simulation failed."""
-    if sim.result != diffrax.RESULTS.successful:
+    """Raise `SimulationError` with a clear message if the simulation failed (concrete values;
+    call it outside `jit`)."""
+    if not bool(np.asarray(sim.succeeded)):
         if int(sim.num_steps) >= settings.max_steps:
             raise SimulationError(
                 f"the frame simulation reached its step limit max_steps={settings.max_steps} "
@@ -182,7 +190,7 @@ def check_simulation(sim: Simulation, settings: SimulationSettings = SimulationS
                 "tolerances; a very stiff base (large c) needs more steps."
             )
         raise SimulationError(f"the frame simulation failed: {sim.result}")
-    if not bool(jnp.all(jnp.isfinite(sim.phi))):
+    if not np.all(np.isfinite(np.asarray(sim.phi))):
         raise SimulationError(
             "the frame simulation produced non-finite angles; check the parameters."
         )

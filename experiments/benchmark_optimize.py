@@ -1,0 +1,202 @@
+"""Benchmark: jboom's compiled optimisation, the cold `jboom optimize --json` command, and the
+paper's method (solve_bvp on the Euler-Poisson equation 8), for the same cases, side by side in
+one run.
+
+    python experiments/benchmark_optimize.py [--repeats 20] [--out results/benchmark] [--docs]
+
+Accuracy is matched: each method's RMS torque is compared with a tight-tolerance BVP solve
+(tol 1e-10 with a refined mesh), and the table reports both errors next to the timings.
+`--docs` rewrites the generated section of docs/performance.md from this run.
+SMOKE=1 shrinks the repeats for the tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import jboom  # noqa: E402
+from jboom._io import json_bytes, write_directory  # noqa: E402
+from jboom._optimise import solve_motion  # noqa: E402
+from jboom._provenance import provenance  # noqa: E402
+from jboom._reference import solve_rms_torque_bvp  # noqa: E402
+
+SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
+CASES = (1.0, 3.0)
+N_CONTROL = 20
+BVP_TOL = 1e-8  # matched: its RMS error is of the order of jboom's (see the table)
+REFERENCE_TOL = 1e-10
+BEGIN, END = "<!-- benchmark_optimize:begin -->", "<!-- benchmark_optimize:end -->"
+
+
+def _median_time(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def bench_case(duration, repeats):
+    params = jboom.BoomParameters()
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), duration)
+    space = jboom.SplineSpace(n_control=N_CONTROL)
+    solve = jax.jit(lambda p, m: solve_motion(p, m, space))
+    start = time.perf_counter()
+    result = jax.block_until_ready(solve(params, manoeuvre))
+    compile_s = time.perf_counter() - start
+    jboom_s = _median_time(lambda: jax.block_until_ready(solve(params, manoeuvre)), repeats)
+    bvp_kwargs = dict(
+        inertia=float(params.driven_inertia),
+        static_moment=float(params.static_moment),
+        duration=duration,
+        alpha_start=float(manoeuvre.alpha_start),
+        alpha_end=float(manoeuvre.alpha_end),
+    )
+    reference = solve_rms_torque_bvp(**bvp_kwargs, tol=REFERENCE_TOL).rms_torque
+    bvp = solve_rms_torque_bvp(**bvp_kwargs, tol=BVP_TOL)
+    bvp_s = _median_time(
+        lambda: solve_rms_torque_bvp(**bvp_kwargs, tol=BVP_TOL), max(3, repeats // 4)
+    )
+    return {
+        "duration_s": duration,
+        "n_control": N_CONTROL,
+        "jboom_compiled_s": jboom_s,
+        "jboom_compile_s": compile_s,
+        "jboom_iterations": int(result.iterations),
+        "jboom_rel_error": abs(float(result.criterion) - reference) / reference,
+        "bvp_tol": BVP_TOL,
+        "bvp_s": bvp_s,
+        "bvp_rel_error": abs(bvp.rms_torque - reference) / reference,
+        "bvp_over_jboom": bvp_s / jboom_s,
+    }
+
+
+def bench_cli(repeats):
+    """Wall time of fresh `jboom optimize --json` processes (imports, compilation, figures)."""
+    rows = {}
+    for label, extra in (("with figures", []), ("--no-plots", ["--no-plots"])):
+        times = []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as tmp:
+                cmd = [
+                    sys.executable,
+                    "-m",
+                    "jboom.cli",
+                    "optimize",
+                    "--json",
+                    "--out",
+                    str(Path(tmp) / "out"),
+                    *extra,
+                ]
+                start = time.perf_counter()
+                done = subprocess.run(cmd, capture_output=True, text=True)
+                times.append(time.perf_counter() - start)
+                if done.returncode != 0:
+                    raise RuntimeError(f"jboom optimize failed: {done.stderr}")
+                summary = json.loads(done.stdout)
+        rows[label] = {
+            "median_s": statistics.median(times),
+            "runs": times,
+            "rms_torque": summary["rms_torque"],
+        }
+    return rows
+
+
+def machine():
+    import importlib.metadata as md
+
+    return {
+        "cpu_count": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "jax": md.version("jax"),
+        "diffrax": md.version("diffrax"),
+        "optax": md.version("optax"),
+        "scipy": md.version("scipy"),
+        "backend": jax.default_backend(),
+    }
+
+
+def markdown(report) -> str:
+    m = report["machine"]
+    lines = [
+        BEGIN,
+        f"Measured by `python experiments/benchmark_optimize.py --docs` on {m['cpu_count']} "
+        f"CPU cores ({m['processor']}), Python {m['python']}, jax {m['jax']}, "
+        f"diffrax {m['diffrax']}, optax {m['optax']}, scipy {m['scipy']}, backend "
+        f"{m['backend']}; git {report['provenance']['git_revision']}.",
+        "",
+        "| case | jboom compiled | paper's method (solve_bvp, tol "
+        f"{BVP_TOL:g}) | ratio bvp/jboom | jboom rel. error | bvp rel. error | iterations |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in report["cases"]:
+        lines.append(
+            f"| T = {r['duration_s']:g} s, n = {r['n_control']} | {r['jboom_compiled_s'] * 1e3:.2f} ms"
+            f" | {r['bvp_s'] * 1e3:.1f} ms | **{r['bvp_over_jboom']:.0f}x** | "
+            f"{r['jboom_rel_error']:.1e} | {r['bvp_rel_error']:.1e} | {r['jboom_iterations']} |"
+        )
+    cli = report["cli"]
+    first = report["cases"][0]
+    lines += [
+        "",
+        "Errors are relative to a solve_bvp reference at tol "
+        f"{REFERENCE_TOL:g}. jboom's one-off compilation of the optimiser took "
+        f"{first['jboom_compile_s']:.2f} s.",
+        "",
+        "| cold `jboom optimize --json` (fresh process) | median wall time | ratio to the "
+        "compiled optimisation |",
+        "|---|---|---|",
+    ]
+    for label, row in cli.items():
+        lines.append(
+            f"| {label} | {row['median_s']:.2f} s | "
+            f"{row['median_s'] / first['jboom_compiled_s']:.0f}x |"
+        )
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3 if SMOKE else 20)
+    parser.add_argument("--cli-repeats", type=int, default=1 if SMOKE else 3)
+    parser.add_argument("--out", type=Path, default=Path("results/benchmark"))
+    parser.add_argument("--docs", action="store_true")
+    args = parser.parse_args(argv)
+    report = {
+        "machine": machine(),
+        "provenance": provenance(),
+        "cases": [bench_case(T, args.repeats) for T in CASES],
+        "cli": bench_cli(args.cli_repeats),
+    }
+    table = markdown(report)
+    write_directory(args.out, {"benchmark.json": json_bytes(report), "table.md": table.encode()})
+    if args.docs:
+        path = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
+        text = path.read_text()
+        head, rest = text.split(BEGIN)
+        _, tail = rest.split(END)
+        path.write_text(head + table + tail)
+    print(table)
+    return report
+
+
+if __name__ == "__main__":
+    main()

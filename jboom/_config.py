@@ -12,10 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import ParameterError
-from ._minimise import MinimiseSettings
-from ._parameters import BoomParameters
-from ._simulation import FRAME_STARTS
-from ._trajectory import Manoeuvre, SplineSpace
+
+# The model objects are built on demand (the imports are inside the methods), so that reading
+# and checking options does not import JAX: the CLI configures JAX first.
 
 __all__ = ["OptimizeConfig", "load_config_file"]
 
@@ -58,6 +57,8 @@ class OptimizeConfig:
             if value is None:
                 continue
             if field.name == "frame_start":
+                from ._simulation import FRAME_STARTS
+
                 if value not in FRAME_STARTS:
                     raise ParameterError(
                         f"frame_start must be one of {FRAME_STARTS}, got {value!r}."
@@ -93,7 +94,10 @@ class OptimizeConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
-    def parameters(self) -> BoomParameters:
+    def parameters(self):
+        """The `BoomParameters` (SI units, radians)."""
+        from ._parameters import BoomParameters
+
         return BoomParameters(
             boom_mass=self.boom_mass,
             frame_mass=self.frame_mass,
@@ -110,13 +114,19 @@ class OptimizeConfig:
             frame_mount=self.frame_mount,
         )
 
-    def manoeuvre(self) -> Manoeuvre:
+    def manoeuvre(self):
+        from ._trajectory import Manoeuvre
+
         return Manoeuvre(np.deg2rad(self.alpha_start), np.deg2rad(self.alpha_end), self.duration)
 
-    def space(self) -> SplineSpace:
+    def space(self):
+        from ._trajectory import SplineSpace
+
         return SplineSpace(n_control=self.n_control, degree=self.degree, ends="rest")
 
-    def minimise_settings(self) -> MinimiseSettings:
+    def minimise_settings(self):
+        from ._minimise import MinimiseSettings
+
         return MinimiseSettings(max_iterations=self.max_iterations, gtol=self.gtol)
 
 

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 
-import jax
 import numpy as np
 
 from ._config import OptimizeConfig
@@ -15,7 +13,6 @@ from ._errors import OptimisationError
 from ._minimise import Status
 from ._optimise import OptimisationResult, optimise_motion
 from ._simulation import Simulation, SimulationSettings, check_simulation, simulate
-from ._trajectory import BoomMotion
 
 __all__ = ["OptimizeRun", "run_optimize"]
 
@@ -46,39 +43,27 @@ def _rms(values, t):
     return float(np.sqrt(np.trapezoid(np.asarray(values) ** 2, np.asarray(t)) / float(t[-1])))
 
 
-def _compile_simulation(params, motion, frame_start, n_save, settings):
-    """Ahead-of-time compiled `simulate` for arrays shaped like these (runs in a thread while
-    the optimiser compiles: XLA releases the GIL, so the two compilations overlap)."""
-
-    def run(params, motion):
-        return simulate(params, motion, frame_start=frame_start, n_save=n_save, settings=settings)
-
-    return jax.jit(run).lower(params, motion).compile()
-
-
 def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
-    params, manoeuvre, space = config.parameters(), config.manoeuvre(), config.space()
+    params = config.parameters()
     criterion = RMSTorque()
-    settings = SimulationSettings()
-    start = BoomMotion(
-        space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end),
-        manoeuvre.duration,
-        space.degree,
+    result = optimise_motion(
+        params, config.manoeuvre(), config.space(), criterion, config.minimise_settings()
     )
-    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-        compiling = pool.submit(
-            _compile_simulation, params, start, config.frame_start, config.n_save, settings
-        )
-        result = optimise_motion(params, manoeuvre, space, criterion, config.minimise_settings())
-        simulate_compiled = compiling.result()
     if int(result.status) != Status.CONVERGED:
         raise OptimisationError(
             f"the optimiser did not converge in {config.max_iterations} iterations (status "
             f"{Status(int(result.status)).name}, Newton decrement {float(result.decrement):.3g}"
             f" > gtol {config.gtol:g}). Raise --max-iterations, or loosen --gtol."
         )
-    simulation = simulate_compiled(params, result.motion)
+    settings = SimulationSettings()
+    simulation = simulate(
+        params,
+        result.motion,
+        frame_start=config.frame_start,
+        n_save=config.n_save,
+        settings=settings,
+    )
     check_simulation(simulation, settings)
     check_geometry(params, simulation.psi, simulation.t)
     sim = simulation

@@ -8,6 +8,7 @@ and nothing is written.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -42,10 +43,26 @@ _MODEL_OPTIONS = (
 
 
 def _configure_jax() -> None:
-    """float64 everywhere (the library itself never changes JAX's global configuration)."""
+    """Configure JAX for the command line, before jboom's modules import it.
+
+    - float64 everywhere (the library itself never changes JAX's global configuration);
+    - JAX's persistent compilation cache in `~/.cache/jboom/jax` (or `JBOOM_CACHE_DIR`), so a
+      second run of the same command skips XLA compilation; `JBOOM_NO_CACHE=1` turns it off.
+      Compiled programs that hold host callbacks cannot be cached, and equinox's runtime
+      checks are host callbacks unless `EQX_ON_ERROR=nan`: the CLI sets that (unless the
+      environment already chooses), which turns a failed internal check into NaNs, and every
+      result is checked for finiteness and solver success before it is written.
+    """
+    if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):
+        os.environ.setdefault("EQX_ON_ERROR", "nan")
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):
+        cache = os.environ.get("JBOOM_CACHE_DIR") or str(Path.home() / ".cache" / "jboom" / "jax")
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 
 def _fail(error: Exception) -> None:

@@ -46,12 +46,17 @@ class SimulationSettings(eqx.Module):
     - `max_steps`: step limit; reaching it is an error (`SimulationError`), never a silent
       truncation.
     - `solver`: `"dopri8"` (default), `"tsit5"` or `"dopri5"`.
+    - `fixed_steps`: if set, integrate with this many equal steps instead of the adaptive
+      controller (`rtol`/`atol` then unused). Under `vmap` an adaptive controller makes every
+      lane take the slowest lane's steps; equal steps sized once for the whole batch (from its
+      fastest natural frequency) cost every lane the same, predictable amount.
     """
 
     rtol: float = eqx.field(static=True, default=1e-10)
     atol: float = eqx.field(static=True, default=1e-12)
     max_steps: int = eqx.field(static=True, default=100_000)
     solver: str = eqx.field(static=True, default="dopri8")
+    fixed_steps: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.solver not in _SOLVERS:
@@ -60,6 +65,12 @@ class SimulationSettings(eqx.Module):
             raise ParameterError(f"rtol and atol must be positive, got {self.rtol}, {self.atol}.")
         if not (isinstance(self.max_steps, int) and self.max_steps > 0):
             raise ParameterError(f"max_steps must be a positive integer, got {self.max_steps!r}.")
+        if self.fixed_steps is not None and not (
+            isinstance(self.fixed_steps, int) and self.fixed_steps > 0
+        ):
+            raise ParameterError(
+                f"fixed_steps must be None or a positive integer, got {self.fixed_steps!r}."
+            )
 
 
 _SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
@@ -117,18 +128,23 @@ def integrate_frame(
     Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
     """
     term = diffrax.ODETerm(_frame_vector_field(torque_fn))
-    controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
+    if settings.fixed_steps is None:
+        controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
+        dt0, max_steps = None, settings.max_steps
+    else:
+        controller = diffrax.ConstantStepSize()
+        dt0, max_steps = (t1 - t0) / settings.fixed_steps, settings.fixed_steps + 1
     return diffrax.diffeqsolve(
         term,
         _SOLVERS[settings.solver](),
         t0=t0,
         t1=t1,
-        dt0=None,
+        dt0=dt0,
         y0=y0,
         args=params,
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller,
-        max_steps=settings.max_steps,
+        max_steps=max_steps,
         throw=False,
     )
 

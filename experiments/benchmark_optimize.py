@@ -38,7 +38,7 @@ from jboom._reference import solve_rms_torque_bvp  # noqa: E402
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CASES = (1.0, 3.0)
 N_CONTROL = 20
-BVP_TOL = 1e-8  # matched: its RMS error is of the order of jboom's (see the table)
+BVP_TOL = 1e-8  # matched accuracy: RMS error ~1e-11, no worse than jboom's (see the table)
 REFERENCE_TOL = 1e-10
 BEGIN, END = "<!-- benchmark_optimize:begin -->", "<!-- benchmark_optimize:end -->"
 
@@ -87,34 +87,40 @@ def bench_case(duration, repeats):
     }
 
 
+def _cli_once(env, *extra):
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "jboom.cli", "optimize", "--json"]
+        cmd += ["--out", str(Path(tmp) / "out"), *extra]
+        start = time.perf_counter()
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        elapsed = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"jboom optimize failed: {done.stderr}")
+    return elapsed, json.loads(done.stdout)["rms_torque"]
+
+
 def bench_cli(repeats):
-    """Wall time of fresh `jboom optimize --json` processes (imports, compilation, figures)."""
+    """Wall time of fresh `jboom optimize --json` processes (imports, compilation, figures):
+    with no compilation cache, with an empty cache (the first run ever), and with the cache
+    that run left (every later run)."""
     rows = {}
-    for label, extra in (("with figures", []), ("--no-plots", ["--no-plots"])):
-        times = []
-        for _ in range(repeats):
-            with tempfile.TemporaryDirectory() as tmp:
-                cmd = [
-                    sys.executable,
-                    "-m",
-                    "jboom.cli",
-                    "optimize",
-                    "--json",
-                    "--out",
-                    str(Path(tmp) / "out"),
-                    *extra,
-                ]
-                start = time.perf_counter()
-                done = subprocess.run(cmd, capture_output=True, text=True)
-                times.append(time.perf_counter() - start)
-                if done.returncode != 0:
-                    raise RuntimeError(f"jboom optimize failed: {done.stderr}")
-                summary = json.loads(done.stdout)
-        rows[label] = {
-            "median_s": statistics.median(times),
-            "runs": times,
-            "rms_torque": summary["rms_torque"],
-        }
+    with tempfile.TemporaryDirectory() as cache:
+        base = dict(os.environ, JBOOM_CACHE_DIR=cache)
+        base.pop("JBOOM_NO_CACHE", None)
+        no_cache = dict(base, JBOOM_NO_CACHE="1")
+        plans = [
+            ("no compilation cache", no_cache, [], repeats),
+            ("first run, empty cache", base, [], 1),
+            ("repeated run, warm cache", base, [], repeats),
+            ("repeated run, warm cache, --no-plots", base, ["--no-plots"], repeats),
+        ]
+        for label, env, extra, n in plans:
+            runs = [_cli_once(env, *extra) for _ in range(n)]
+            rows[label] = {
+                "median_s": statistics.median(r[0] for r in runs),
+                "runs_s": [r[0] for r in runs],
+                "rms_torque": runs[-1][1],
+            }
     return rows
 
 
@@ -161,14 +167,12 @@ def markdown(report) -> str:
         f"{first['jboom_compile_s']:.2f} s.",
         "",
         "| cold `jboom optimize --json` (fresh process) | median wall time | ratio to the "
-        "compiled optimisation |",
+        "no-cache run |",
         "|---|---|---|",
     ]
+    baseline = cli["no compilation cache"]["median_s"]
     for label, row in cli.items():
-        lines.append(
-            f"| {label} | {row['median_s']:.2f} s | "
-            f"{row['median_s'] / first['jboom_compiled_s']:.0f}x |"
-        )
+        lines.append(f"| {label} | {row['median_s']:.2f} s | {row['median_s'] / baseline:.2f} |")
     lines.append(END)
     return "\n".join(lines)
 

@@ -1,0 +1,49 @@
+"""Every experiment script runs end to end in SMOKE mode (small sizes)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(script, *args, tmp_path):
+    env = dict(os.environ, SMOKE="1", JBOOM_NO_CACHE="1")
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / script), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    return done
+
+
+def test_paper_figures_smoke(tmp_path):
+    out = tmp_path / "figures"
+    _run("paper_figures.py", "--out", str(out), tmp_path=tmp_path)
+    for n in range(2, 9):
+        assert any(p.name.startswith(f"fig{n}_") and p.suffix == ".png" for p in out.iterdir())
+    agreement = json.loads((out / "agreement.json").read_text())
+    assert [row["duration_s"] for row in agreement] == [1.0, 3.0]
+    for row in agreement:
+        # SMOKE uses 12 control points and a loose BVP; still a close match.
+        assert row["rms_relative_error"] < 1e-6
+        assert row["optimiser_converged"]
+    config = json.loads((out / "config.json").read_text())
+    assert config["smoke"] is True
+    assert "git_revision" in json.loads((out / "provenance.json").read_text())
+
+
+@pytest.mark.slow
+def test_benchmark_smoke(tmp_path):
+    out = tmp_path / "bench"
+    _run("benchmark_optimize.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "benchmark.json").read_text())
+    assert {c["duration_s"] for c in report["cases"]} == {1.0, 3.0}

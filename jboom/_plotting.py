@@ -41,7 +41,7 @@ OVERVIEW_PANELS = (
 
 def overview_figure(arrays: dict[str, np.ndarray], title: str = ""):
     """Eight panels: α, α', α'', M, φ, ψ, F1 against time (the paper's Figs. 2-8) and the
-    optimiser's convergence."""
+    optimiser's convergence (the Newton decrement after each iteration)."""
     plt = pyplot()
     fig, axes = plt.subplots(4, 2, figsize=(10, 11))
     for ax, (name, scale, label) in zip(axes.flat, OVERVIEW_PANELS, strict=False):
@@ -50,10 +50,11 @@ def overview_figure(arrays: dict[str, np.ndarray], title: str = ""):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     ax = axes.flat[-1]
-    history = np.asarray(arrays["history_criterion"])
-    ax.semilogy(np.abs(history - history[-1]) + np.finfo(float).tiny, marker="o", ms=3)
+    decrement = np.asarray(arrays["history_decrement"])
+    ax.semilogy(np.arange(decrement.size), decrement, marker="o", ms=4)
     ax.set_xlabel("iteration")
-    ax.set_ylabel("criterion − final (N m)")
+    ax.set_ylabel("Newton decrement (convergence measure)")
+    ax.xaxis.get_major_locator().set_params(integer=True)
     ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)

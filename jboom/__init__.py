@@ -14,7 +14,14 @@ __version__ = importlib.metadata.version("jboom")
 #: public name -> private module that defines it
 _EXPORTS = {
     "RMSTorque": "_criteria",
+    "TERMS": "_criteria",
+    "TorqueRate": "_criteria",
+    "WeightedCriterion": "_criteria",
+    "criterion_terms": "_criteria",
     "mean_square_torque": "_criteria",
+    "mean_square_torque_rate": "_criteria",
+    "residual_amplitude": "_criteria",
+    "torque_rate": "_criteria",
     "boom_torque": "_dynamics",
     "check_geometry": "_dynamics",
     "cylinder_length": "_dynamics",
@@ -38,12 +45,26 @@ _EXPORTS = {
     "solve_motion": "_optimise",
     "BoomParameters": "_parameters",
     "FRAME_STARTS": "_simulation",
+    "FrameMeasures": "_simulation",
     "Simulation": "_simulation",
     "SimulationSettings": "_simulation",
     "check_simulation": "_simulation",
+    "fixed_steps_for": "_simulation",
     "frame_initial_angle": "_simulation",
+    "frame_measures": "_simulation",
     "integrate_frame": "_simulation",
     "simulate": "_simulation",
+    "FrameSettings": "_sweep",
+    "PointResult": "_sweep",
+    "broadcast_batch": "_sweep",
+    "frame_steps": "_sweep",
+    "solve_batch": "_sweep",
+    "solve_point": "_sweep",
+    "SweepConfig": "_sweep_runner",
+    "run_sweep": "_sweep_runner",
+    "sweep_config_from_mapping": "_sweep_runner",
+    "parse_values": "_grid",
+    "load_sweep": "_dataset",
     "END_CONDITIONS": "_trajectory",
     "BoomMotion": "_trajectory",
     "Manoeuvre": "_trajectory",
@@ -68,8 +89,16 @@ def __dir__():
 
 
 if TYPE_CHECKING:
+    from ._criteria import TERMS as TERMS
     from ._criteria import RMSTorque as RMSTorque
+    from ._criteria import TorqueRate as TorqueRate
+    from ._criteria import WeightedCriterion as WeightedCriterion
+    from ._criteria import criterion_terms as criterion_terms
     from ._criteria import mean_square_torque as mean_square_torque
+    from ._criteria import mean_square_torque_rate as mean_square_torque_rate
+    from ._criteria import residual_amplitude as residual_amplitude
+    from ._criteria import torque_rate as torque_rate
+    from ._dataset import load_sweep as load_sweep
     from ._dynamics import boom_torque as boom_torque
     from ._dynamics import check_geometry as check_geometry
     from ._dynamics import cylinder_length as cylinder_length
@@ -84,6 +113,7 @@ if TYPE_CHECKING:
     from ._errors import OptimisationError as OptimisationError
     from ._errors import ParameterError as ParameterError
     from ._errors import SimulationError as SimulationError
+    from ._grid import parse_values as parse_values
     from ._minimise import MinimiseResult as MinimiseResult
     from ._minimise import MinimiseSettings as MinimiseSettings
     from ._minimise import Status as Status
@@ -93,12 +123,24 @@ if TYPE_CHECKING:
     from ._optimise import solve_motion as solve_motion
     from ._parameters import BoomParameters as BoomParameters
     from ._simulation import FRAME_STARTS as FRAME_STARTS
+    from ._simulation import FrameMeasures as FrameMeasures
     from ._simulation import Simulation as Simulation
     from ._simulation import SimulationSettings as SimulationSettings
     from ._simulation import check_simulation as check_simulation
+    from ._simulation import fixed_steps_for as fixed_steps_for
     from ._simulation import frame_initial_angle as frame_initial_angle
+    from ._simulation import frame_measures as frame_measures
     from ._simulation import integrate_frame as integrate_frame
     from ._simulation import simulate as simulate
+    from ._sweep import FrameSettings as FrameSettings
+    from ._sweep import PointResult as PointResult
+    from ._sweep import broadcast_batch as broadcast_batch
+    from ._sweep import frame_steps as frame_steps
+    from ._sweep import solve_batch as solve_batch
+    from ._sweep import solve_point as solve_point
+    from ._sweep_runner import SweepConfig as SweepConfig
+    from ._sweep_runner import run_sweep as run_sweep
+    from ._sweep_runner import sweep_config_from_mapping as sweep_config_from_mapping
     from ._trajectory import END_CONDITIONS as END_CONDITIONS
     from ._trajectory import BoomMotion as BoomMotion
     from ._trajectory import Manoeuvre as Manoeuvre

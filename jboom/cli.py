@@ -166,5 +166,11 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         )
 
 
+from ._sweep_cli import plot, sweep  # noqa: E402
+
+main.add_command(sweep)
+main.add_command(plot)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

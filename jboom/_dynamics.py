@@ -106,7 +106,9 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
             hi = jnp.where(r < 0, phi, hi)
             slope = -k + w * jnp.sin(phi)
             newton = phi - r / slope
-            inside = (newton > lo) & (newton < hi)
+            # Inclusive: once converged, phi sits on a bracket end and the Newton step is
+            # below round-off; a strict test would then bisect away from the root.
+            inside = (newton >= lo) & (newton <= hi)
             return jnp.where(inside, newton, 0.5 * (lo + hi)), lo, hi
 
         phi, _, _ = jax.lax.fori_loop(0, iterations, step, (guess, lo, hi))

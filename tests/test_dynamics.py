@@ -372,3 +372,15 @@ def test_frame_natural_frequency_matches_simulated_small_oscillation(c):
     period = (times[-1] - times[0]) / (len(times) - 1)
     measured = 2 * math.pi / period
     assert float(jboom.frame_natural_frequency(p)) == pytest.approx(measured, rel=1e-6)
+
+
+@pytest.mark.parametrize("iterations", [6, 8])
+@pytest.mark.parametrize("c", [2000.0, 5e5, 1e8])
+def test_static_frame_angle_stays_converged_with_few_iterations(iterations, c):
+    """Regression: once converged the iterate sits on a bracket end; the safeguard must keep
+    the (round-off sized) Newton step there instead of bisecting away from the root."""
+    p = jboom.BoomParameters(stiffness=c)
+    for alpha in np.deg2rad([0.0, 45.0, 85.0]):
+        expected = reference_static_angle(alpha, c=c)
+        got = float(jboom.static_frame_angle(p, alpha, iterations=iterations))
+        assert got == pytest.approx(expected, rel=1e-13, abs=1e-15)

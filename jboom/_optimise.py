@@ -3,11 +3,13 @@ torque), with the end conditions (eq. 9) exact by construction.
 
 `optimise_motion` is the entry point: it validates its input, runs the jitted optimisation
 (`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimiser
-diverged. The numerical method is the preconditioned L-BFGS of `jboom._minimise`.
+diverged. The numerical methods (modified Newton, preconditioned L-BFGS) are in
+`jboom._minimise`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import equinox as eqx
@@ -62,6 +64,15 @@ def solve_motion(
     Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
     points.
 
+    A criterion whose loss needs a simulation (`criterion.needs_simulation`, e.g. a
+    `WeightedCriterion` with a frame term) is always minimised by preconditioned L-BFGS, with
+    the Hessian of its simulation-free `criterion.preconditioner_loss` at the start as the
+    preconditioner: the modified Newton method's `jax.hessian` is forward-over-reverse, and
+    diffrax's reverse-mode `RecursiveCheckpointAdjoint` has no forward mode. For the same
+    reason the optimal motion of such a criterion is not differentiated implicitly (that needs
+    the loss's Hessian): its control points carry no derivative, while the optimal value's
+    derivative is still right by the envelope theorem ($\\nabla_x f = 0$ at the optimum).
+
     Derivatives with respect to `params` and `manoeuvre` (a design sensitivity) do not
     differentiate the iterations: the optimum $x^*(\\theta)$ is a root of
     $\\nabla_x f(x, \\theta) = 0$, so `jax.lax.custom_root` applies the implicit function
@@ -76,7 +87,17 @@ def solve_motion(
         return criterion.loss(params, space.motion(free, manoeuvre))
 
     constants = jax.lax.stop_gradient((params, manoeuvre, initial_free))
-    result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings)
+    hessian = None
+    if getattr(criterion, "needs_simulation", False):
+        # Simulated terms: preconditioned L-BFGS, preconditioner from the simulation-free part.
+        settings = dataclasses.replace(settings, method="lbfgs")
+
+        def preconditioner(free):
+            motion = space.motion(free, constants[1])
+            return criterion.preconditioner_loss(constants[0], motion)
+
+        hessian = jax.hessian(preconditioner)(constants[2])
+    result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
 
     def gradient(free):
         return jax.grad(loss_at)(free, params, manoeuvre)
@@ -84,7 +105,10 @@ def solve_motion(
     def tangent_solve(linear, rhs):
         return jnp.linalg.solve(jax.jacobian(linear)(rhs), rhs)
 
-    free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
+    if hessian is None:
+        free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
+    else:  # no implicit differentiation through a simulation (see the docstring)
+        free = result.x
     value = loss_at(free, params, manoeuvre)
     return OptimisationResult(
         motion=space.motion(free, manoeuvre),

@@ -228,6 +228,21 @@ def _check_int(name, value, minimum):
     return int(value)
 
 
+def _check_problem(inertia, static_moment, duration, a0, a1, tol, n_initial_nodes, max_nodes):
+    """The checked, converted common arguments of the BVP solvers (`ValueError` naming a bad one)."""
+    n_initial_nodes = _check_int("n_initial_nodes", n_initial_nodes, 3)
+    return (
+        _check_real("inertia", inertia, positive=True),
+        _check_real("static_moment", static_moment, positive=True),
+        _check_real("duration", duration, positive=True),
+        _check_real("alpha_start", a0, positive=False),
+        _check_real("alpha_end", a1, positive=False),
+        _check_real("tol", tol, positive=True),
+        n_initial_nodes,
+        _check_int("max_nodes", max_nodes, n_initial_nodes),
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class RMSTorqueBVPSolution:
     r"""Solution of the Euler-Poisson boundary-value problem (8)-(9).
@@ -358,14 +373,9 @@ def solve_rms_torque_bvp(
     RuntimeError
         If `solve_bvp` does not converge (its message and the max residual are included).
     """
-    inertia = _check_real("inertia", inertia, positive=True)
-    static_moment = _check_real("static_moment", static_moment, positive=True)
-    duration = _check_real("duration", duration, positive=True)
-    a0 = _check_real("alpha_start", alpha_start, positive=False)
-    a1 = _check_real("alpha_end", alpha_end, positive=False)
-    tol = _check_real("tol", tol, positive=True)
-    n_initial_nodes = _check_int("n_initial_nodes", n_initial_nodes, 3)
-    max_nodes = _check_int("max_nodes", max_nodes, n_initial_nodes)
+    inertia, static_moment, duration, a0, a1, tol, n_initial_nodes, max_nodes = _check_problem(
+        inertia, static_moment, duration, alpha_start, alpha_end, tol, n_initial_nodes, max_nodes
+    )
 
     theta = _time_unit(duration, inertia, static_moment)
     length = duration / theta  # sigma in [0, length], length >= 1
@@ -434,4 +444,193 @@ def solve_rms_torque_bvp(
         inertia=inertia,
         static_moment=static_moment,
         rms_torque_error_estimate=abs(rms - rms_check),
+    )
+
+
+# --- The comprehensive (torque-rate) criterion: a sixth-order Euler-Poisson problem ----------------
+#
+# Criterion (the paper's proposed follow-up, design notes):
+#
+#     C[alpha] = sqrt( (1/T) int_0^T (M^2 + delta^2 Mdot^2) dt ),
+#     M = J a'' + S cos a (eq. 4),  Mdot = J a''' - S a' sin a.
+#
+# With m = M/J, k = S/J and f = a' sin a, the first variation is
+#     dI = int 2 Q dM dt + [2 delta^2 Mdot dM]_0^T,   Q = M - delta^2 M'',
+#     dM = J da'' - S sin a da,
+# and two more integrations by parts give the Euler-Poisson equation (sixth order in a)
+#     J Q'' - S sin a Q = 0,                                                        (EP6)
+# i.e., divided by J^2 and solved for the sixth derivative,
+#     a^(6) = (m'' - k sin a m) / delta^2 + k f''' + k sin a m'',
+#     m = a'' + k cos a,  m'' = a^(4) - k f',
+#     f' = a'' s + a'^2 c,   f''' = a^(4) s + 4 a' a''' c + 3 a''^2 c - 6 a'^2 a'' s - a'^4 c,
+# (s = sin a, c = cos a). For delta -> 0 it reduces to J M'' = S sin a M, eq. (8).
+#
+# Boundary conditions, three at each end: alpha and alpha' fixed (eq. 9), plus
+#   * ends="smooth": a'' = 0 (fixed, so dM = 0 at the ends and no natural condition remains);
+#   * ends="rest":   a'' is free, so its conjugate in the boundary term must vanish, 2 delta^2 J Mdot = 0,
+#                    i.e. Mdot = J a''' - S a' sin a = 0, which with a' = 0 is the natural condition
+#                    a''' = 0.
+
+#: End conditions of the torque-rate problem: the condition on the third state component at each end.
+TORQUE_RATE_ENDS = ("rest", "smooth")
+
+
+def torque_rate_sixth_derivative(a, d1, d2, d3, d4, ratio, delta):
+    r"""$\alpha^{(6)}$ from the sixth-order Euler-Poisson equation (EP6) of the torque-rate criterion.
+
+    $$\alpha^{(6)} = \frac{m'' - k\sin\alpha\, m}{\delta^2} + k f''' + k \sin\alpha\, m'',\qquad
+    m = \ddot\alpha + k\cos\alpha,\; m'' = \alpha^{(4)} - k f',\; f = \dot\alpha\sin\alpha,$$
+
+    with `ratio` $= k = S/J$ and `delta` $= \delta$ in the time unit of the derivatives (physical, or
+    scaled: the equation keeps its form under $t = \theta\sigma$ with $k \to k\theta^2$,
+    $\delta \to \delta/\theta$). $\delta > 0$.
+    """
+    s, c = np.sin(a), np.cos(a)
+    m = d2 + ratio * c
+    f1 = d2 * s + d1**2 * c
+    f3 = d4 * s + 4 * d1 * d3 * c + 3 * d2**2 * c - 6 * d1**2 * d2 * s - d1**4 * c
+    m2 = d4 - ratio * f1
+    return (m2 - ratio * s * m) / delta**2 + ratio * f3 + ratio * s * m2
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueRateBVPSolution:
+    r"""Solution of the sixth-order Euler-Poisson problem (EP6) of the torque-rate criterion.
+
+    Attributes
+    ----------
+    duration, rate_weight : float
+        $T$ and $\delta$ (s).
+    ends : str
+        `"rest"` or `"smooth"`.
+    criterion : float
+        $\sqrt{\frac1T\int_0^T (M^2 + \delta^2\dot M^2)\,dt}$ (N m), composite 10-point Gauss-Legendre
+        quadrature on the final mesh.
+    rms_torque, rms_torque_rate : float
+        $\sqrt{\frac1T\int M^2}$ (N m) and $\sqrt{\frac1T\int \dot M^2}$ (N m/s).
+    max_residual : float
+        `solve_bvp`'s largest relative collocation residual.
+    n_nodes : int
+        Nodes of the final mesh.
+    sol : object
+        scipy's result, in the scaled time $\sigma = t/\theta$ (state $[\alpha, \alpha_\sigma, \dots,
+        \alpha_{\sigma^5}]$).
+    time_unit : float
+        $\theta = \min(T, \sqrt{J/S})$ (s).
+    inertia, static_moment : float
+        $J$, $S$.
+    """
+
+    duration: float
+    rate_weight: float
+    ends: str
+    criterion: float
+    rms_torque: float
+    rms_torque_rate: float
+    max_residual: float
+    n_nodes: int
+    sol: object
+    time_unit: float
+    inertia: float
+    static_moment: float
+
+    def alpha(self, t, derivative: int = 0) -> np.ndarray:
+        r"""$\alpha^{(d)}(t)$ (rad/s$^d$) for `derivative` $d$ in 0..5, `t` in $[0, T]$ (s)."""
+        if isinstance(derivative, bool) or derivative not in range(6):
+            raise ValueError(f"derivative must be one of 0..5, got {derivative!r}")
+        t = np.asarray(t, dtype=float)
+        if np.any(t < -1e-12 * self.duration) or np.any(t > self.duration * (1 + 1e-12)):
+            raise ValueError(f"t must lie in [0, duration={self.duration!r}]")
+        sigma = np.clip(t, 0.0, self.duration).ravel() / self.time_unit
+        y = self.sol.sol(sigma)[derivative].reshape(t.shape)
+        return y / self.time_unit**derivative
+
+
+def _torque_and_rate_scaled(y, inertia, static_moment, theta):
+    """M (N m) and Mdot (N m/s) from the scaled state of the sixth-order problem."""
+    torque = inertia * y[2] / theta**2 + static_moment * np.cos(y[0])
+    rate = inertia * y[3] / theta**3 - static_moment * (y[1] / theta) * np.sin(y[0])
+    return torque, rate
+
+
+def solve_torque_rate_bvp(
+    *,
+    inertia: float,
+    static_moment: float,
+    duration: float,
+    alpha_start: float,
+    alpha_end: float,
+    rate_weight: float,
+    ends: str = "rest",
+    tol: float = 1e-10,
+    max_nodes: int = 1_000_000,
+    n_initial_nodes: int = 201,
+) -> TorqueRateBVPSolution:
+    r"""Minimise $\int_0^T (M^2 + \delta^2 \dot M^2)\,dt$ by solving its Euler-Poisson equation (EP6).
+
+    Boundary conditions: $\alpha(0) = \alpha_0$, $\dot\alpha(0) = 0$, $\alpha(T) = \alpha_T$,
+    $\dot\alpha(T) = 0$ (eq. 9), and at both ends $\dddot\alpha = 0$ (`ends="rest"`: the natural
+    condition $\dot M = 0$ of the free $\ddot\alpha$) or $\ddot\alpha = 0$ (`ends="smooth"`).
+    The sixth-order system is solved by `scipy.integrate.solve_bvp` (finite-difference Jacobians) in the
+    scaled time $\sigma = t/\theta$, $\theta = \min(T, \sqrt{J/S})$, from the septic rest-to-rest
+    polynomial $\alpha_0 + (\alpha_T - \alpha_0)(35s^4 - 84s^5 + 70s^6 - 20s^7)$ (zero first to third
+    derivatives at both ends, so it satisfies both end conditions).
+
+    Parameters are as for `solve_rms_torque_bvp`, plus `rate_weight` $\delta > 0$ (s) and `ends`.
+    Raises `ValueError` for bad input and `RuntimeError` if `solve_bvp` fails.
+    """
+    inertia, static_moment, duration, a0, a1, tol, n_initial_nodes, max_nodes = _check_problem(
+        inertia, static_moment, duration, alpha_start, alpha_end, tol, n_initial_nodes, max_nodes
+    )
+    delta = _check_real("rate_weight", rate_weight, positive=True)
+    if ends not in TORQUE_RATE_ENDS:
+        raise ValueError(f"ends must be one of {TORQUE_RATE_ENDS}, got {ends!r}")
+
+    theta = _time_unit(duration, inertia, static_moment)
+    length = duration / theta
+    ratio = static_moment * theta**2 / inertia
+    delta_scaled = delta / theta
+    third = 3 if ends == "rest" else 2  # the state component that vanishes at both ends
+
+    def fun(x, y):
+        del x
+        a6 = torque_rate_sixth_derivative(*y[:5], ratio, delta_scaled)
+        return np.vstack([y[1:], a6])
+
+    def bc(ya, yb):
+        return np.array([ya[0] - a0, ya[1], ya[third], yb[0] - a1, yb[1], yb[third]])
+
+    x = np.linspace(0.0, length, n_initial_nodes)
+    s = x / length
+    d = a1 - a0
+    # Septic smoothstep q(s) = 35 s^4 - 84 s^5 + 70 s^6 - 20 s^7 and its derivatives in sigma.
+    poly = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+    y_guess = np.array(
+        [(a0 if k == 0 else 0.0) + d * poly.deriv(k)(s) / length**k for k in range(6)]
+    )
+    res = solve_bvp(fun, bc, x, y_guess, tol=tol, max_nodes=max_nodes)
+    max_residual = float(np.max(res.rms_residuals))
+    if not res.success:
+        raise RuntimeError(
+            f"solve_bvp failed (status {res.status}): {res.message} "
+            f"(max rms residual {max_residual:.3e}, tol {tol:.1e}, {res.x.size} nodes)"
+        )
+    pts, wts = _gauss_points(res.x)
+    torque, rate = _torque_and_rate_scaled(res.sol(pts.ravel()), inertia, static_moment, theta)
+    w = wts.ravel() / length  # (1/T) dt = (1/length) dsigma
+    mean_m2 = float(np.sum(w * torque**2))
+    mean_r2 = float(np.sum(w * rate**2))
+    return TorqueRateBVPSolution(
+        duration=duration,
+        rate_weight=delta,
+        ends=ends,
+        criterion=math.sqrt(mean_m2 + delta**2 * mean_r2),
+        rms_torque=math.sqrt(mean_m2),
+        rms_torque_rate=math.sqrt(mean_r2),
+        max_residual=max_residual,
+        n_nodes=int(res.x.size),
+        sol=res,
+        time_unit=theta,
+        inertia=inertia,
+        static_moment=static_moment,
     )

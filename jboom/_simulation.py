@@ -13,6 +13,19 @@ holding torque (`frame_start="equilibrium"`, the physical start).
 
 The frame is a stiff, lightly loaded oscillator (about 19.5 Hz for the paper's values); diffrax's
 explicit 8th-order Dormand-Prince with a PID step controller at tight tolerances resolves it.
+
+**Hold phase.** `simulate(..., hold=H)` continues for $H$ seconds after the move with the boom held
+still at $\\alpha_T$ by the static torque $S\\cos\\alpha_T$ (a second integration from the state at
+$T$, so the torque's jump at $T$ for `"rest"` ends falls on a segment boundary). The frame then
+oscillates freely about $\\varphi_{eq}(\\alpha_T)$ with, for small amplitudes, the residual
+amplitude $A_{res} = \\sqrt{(\\varphi(T) - \\varphi_{eq}(\\alpha_T))^2 + (\\dot\\varphi(T)/\\omega)^2}$,
+$\\omega = \\sqrt{c l_2^2/J_2}$ (`jboom.residual_amplitude`).
+
+**Frame measures for criteria.** `frame_measures` integrates (2b) together with the running
+integrals $\\int (\\varphi - \\varphi_{eq}(\\alpha))^2 dt$ and $\\int F_1^2 dt$ as extra states (so the
+RMS values are as accurate as the ODE solution, not limited by a quadrature of an oscillating
+integrand), and saves $F_1$ on an even grid for the smooth maximum. It is differentiable in
+reverse mode through diffrax's default `RecursiveCheckpointAdjoint`.
 """
 
 from __future__ import annotations
@@ -27,6 +40,7 @@ from ._dynamics import (
     boom_torque,
     cylinder_length,
     frame_acceleration,
+    holding_torque,
     rod_force,
     static_frame_angle,
 )
@@ -34,7 +48,16 @@ from ._errors import ParameterError, SimulationError
 from ._parameters import BoomParameters
 from ._trajectory import BoomMotion
 
-__all__ = ["FRAME_STARTS", "Simulation", "SimulationSettings", "frame_initial_angle", "simulate"]
+__all__ = [
+    "FRAME_STARTS",
+    "FrameMeasures",
+    "Simulation",
+    "SimulationSettings",
+    "frame_initial_angle",
+    "frame_measures",
+    "fixed_steps_for",
+    "simulate",
+]
 
 FRAME_STARTS = ("zero", "equilibrium")
 
@@ -106,6 +129,19 @@ def frame_initial_angle(params: BoomParameters, alpha_start, frame_start: str):
     raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
 
 
+def fixed_steps_for(params: BoomParameters, duration, steps_per_period: int = 20) -> int:
+    """A number of equal steps for `SimulationSettings(fixed_steps=...)` that resolves the
+    frame's oscillation over `duration` (s): `steps_per_period` per period of
+    $\\omega = \\sqrt{c l_2^2/J_2}$ (concrete values; at least 50). With Dopri8, 20 steps per
+    period give the frame criteria to about 1e-10 relative (measured against rtol 1e-12 for the
+    paper's case, T = 1 s and 3 s), and a loss that is a smooth function of the motion, which
+    the optimiser needs (an adaptive step controller makes the loss piecewise smooth at the
+    level of its tolerance)."""
+    omega = float(np.max(np.sqrt(params.frame_spring_stiffness / params.frame_inertia)))
+    periods = float(np.max(duration)) * omega / (2 * np.pi)
+    return max(50, int(np.ceil(steps_per_period * periods)))
+
+
 def _frame_vector_field(torque_fn):
     def field(t, y, params):
         phi, phi_dot = y
@@ -127,7 +163,10 @@ def integrate_frame(
 
     Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
     """
-    term = diffrax.ODETerm(_frame_vector_field(torque_fn))
+    return _diffeqsolve(_frame_vector_field(torque_fn), y0, t0, t1, ts, params, settings)
+
+
+def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
     if settings.fixed_steps is None:
         controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
         dt0, max_steps = None, settings.max_steps
@@ -135,7 +174,7 @@ def integrate_frame(
         controller = diffrax.ConstantStepSize()
         dt0, max_steps = (t1 - t0) / settings.fixed_steps, settings.fixed_steps + 1
     return diffrax.diffeqsolve(
-        term,
+        diffrax.ODETerm(field),
         _SOLVERS[settings.solver](),
         t0=t0,
         t1=t1,
@@ -149,6 +188,13 @@ def integrate_frame(
     )
 
 
+def _boom_torque_fn(params: BoomParameters, motion: BoomMotion):
+    def torque_fn(t):
+        return boom_torque(params, motion(t, 0), motion(t, 2))
+
+    return torque_fn
+
+
 @eqx.filter_jit
 def simulate(
     params: BoomParameters,
@@ -157,31 +203,57 @@ def simulate(
     frame_start: str = "zero",
     n_save: int = 501,
     settings: SimulationSettings = SimulationSettings(),
+    hold: float = 0.0,
+    n_hold: int = 501,
 ) -> Simulation:
     """Simulate both equations in boom-angle mode on `n_save` equally spaced times in [0, T].
 
-    Jitted (`frame_start`, `n_save` and `settings` are static); `vmap`/`grad`-friendly. It
-    does not raise on solver failure (so that it can run under
+    With `hold` $H > 0$ (s) the simulation continues on $(T, T + H]$ (`n_hold` more equally
+    spaced times) with the boom held at $\\alpha_T$ by the static torque $S\\cos\\alpha_T$.
+
+    Jitted (`frame_start`, `n_save`, `settings`, `hold` and `n_hold` are static);
+    `vmap`/`grad`-friendly. It does not raise on solver failure (so that it can run under
     `vmap`); call `check_simulation` on the result outside of `jit` for a clear error.
     """
     duration = motion.duration
-
-    def torque_fn(t):
-        return boom_torque(params, motion(t, 0), motion(t, 2))
-
     ts = jnp.linspace(0.0, 1.0, n_save) * duration
     phi_start = frame_initial_angle(params, motion(0.0), frame_start)
     y0 = (phi_start, jnp.zeros_like(phi_start))
-    sol = integrate_frame(params, torque_fn, y0, 0.0, duration, ts, settings)
+    sol = integrate_frame(params, _boom_torque_fn(params, motion), y0, 0.0, duration, ts, settings)
     phi, phi_dot = sol.ys
     alpha = motion(ts, 0)
+    alpha_dot = motion(ts, 1)
     alpha_ddot = motion(ts, 2)
+    result, num_steps = sol.result, sol.stats["num_steps"]
+    if hold > 0:
+        t_hold = duration + jnp.linspace(0.0, 1.0, n_hold + 1)[1:] * hold
+        alpha_end = motion(duration)
+        held = holding_torque(params, alpha_end)
+        sol_hold = integrate_frame(
+            params,
+            lambda t: held,
+            (phi[-1], phi_dot[-1]),
+            duration,
+            duration + hold,
+            t_hold,
+            settings,
+        )
+        ts = jnp.concatenate([ts, t_hold])
+        phi = jnp.concatenate([phi, sol_hold.ys[0]])
+        phi_dot = jnp.concatenate([phi_dot, sol_hold.ys[1]])
+        alpha = jnp.concatenate([alpha, jnp.full((n_hold,), alpha_end)])
+        alpha_dot = jnp.concatenate([alpha_dot, jnp.zeros(n_hold)])
+        alpha_ddot = jnp.concatenate([alpha_ddot, jnp.zeros(n_hold)])
+        result = diffrax.RESULTS.where(
+            result == diffrax.RESULTS.successful, sol_hold.result, result
+        )
+        num_steps = jnp.maximum(num_steps, sol_hold.stats["num_steps"])
     torque = boom_torque(params, alpha, alpha_ddot)
     psi = alpha - phi
     return Simulation(
         t=ts,
         alpha=alpha,
-        alpha_dot=motion(ts, 1),
+        alpha_dot=alpha_dot,
         alpha_ddot=alpha_ddot,
         psi=psi,
         phi=phi,
@@ -189,9 +261,77 @@ def simulate(
         torque=torque,
         rod_force=rod_force(params, torque, psi),
         cylinder_length=cylinder_length(params, psi),
+        succeeded=result == diffrax.RESULTS.successful,
+        result=result,
+        num_steps=num_steps,
+    )
+
+
+class FrameMeasures(eqx.Module):
+    """What the frame-dependent criteria need from one simulation of the move (boom mode).
+
+    - `phi_end`, `phi_dot_end`: $\\varphi(T)$ (rad), $\\dot\\varphi(T)$ (rad/s);
+    - `mean_square_deflection`: $\\frac1T\\int_0^T (\\varphi - \\varphi_{eq}(\\alpha(t)))^2 dt$ (rad$^2$);
+    - `mean_square_rod_force`: $\\frac1T\\int_0^T F_1^2 dt$ (N$^2$);
+    - `rod_force`: $F_1$ (N) on `n_grid` equally spaced times in $[0, T]$;
+    - `succeeded`: whether diffrax succeeded.
+    """
+
+    phi_end: jax.Array
+    phi_dot_end: jax.Array
+    mean_square_deflection: jax.Array
+    mean_square_rod_force: jax.Array
+    rod_force: jax.Array
+    succeeded: jax.Array
+
+
+def frame_measures(
+    params: BoomParameters,
+    motion: BoomMotion,
+    *,
+    frame_start: str = "zero",
+    n_grid: int = 201,
+    settings: SimulationSettings = SimulationSettings(),
+    equilibrium_iterations: int = 8,
+) -> FrameMeasures:
+    """Integrate (2b) with the running integrals of $(\\varphi - \\varphi_{eq}(\\alpha))^2$ and
+    $F_1^2$ as two more states (see the module's docstring). Not jitted (it is called inside
+    the optimiser's loss); differentiable in reverse mode.
+
+    `equilibrium_iterations`: safeguarded-Newton iterations for $\\varphi_{eq}(\\alpha(t))$ at
+    every stage of the solver (the iteration converges quadratically from its linearised start,
+    whose error is of order $(m_2 g\\,\\mathrm{arm}/c l_2^2)^2$: 8 is round-off for every
+    admissible stiffness that is not close to the stability limit).
+    """
+    duration = motion.duration
+
+    def field(t, y, params):
+        phi, phi_dot, _, _ = y
+        alpha = motion(t, 0)
+        torque = boom_torque(params, alpha, motion(t, 2))
+        deflection = phi - static_frame_angle(params, alpha, iterations=equilibrium_iterations)
+        force = rod_force(params, torque, alpha - phi)
+        return (
+            phi_dot,
+            frame_acceleration(params, phi, torque),
+            deflection**2 / duration,
+            force**2 / duration,
+        )
+
+    ts = jnp.linspace(0.0, 1.0, n_grid) * duration
+    phi_start = frame_initial_angle(params, motion(0.0), frame_start)
+    zero = jnp.zeros_like(phi_start)
+    sol = _diffeqsolve(field, (phi_start, zero, zero, zero), 0.0, duration, ts, params, settings)
+    phi, phi_dot, deflection, force = sol.ys
+    alpha = motion(ts, 0)
+    torque = boom_torque(params, alpha, motion(ts, 2))
+    return FrameMeasures(
+        phi_end=phi[-1],
+        phi_dot_end=phi_dot[-1],
+        mean_square_deflection=deflection[-1],
+        mean_square_rod_force=force[-1],
+        rod_force=rod_force(params, torque, alpha - phi),
         succeeded=sol.result == diffrax.RESULTS.successful,
-        result=sol.result,
-        num_steps=sol.stats["num_steps"],
     )
 
 

@@ -26,6 +26,13 @@ class OptimizeConfig:
     Angles in degrees; everything else SI. `boom_inertia`/`frame_inertia` of `None` mean the
     paper's formulas $J_1 = m_1 l_1^2/3$, $J_2 = m_2 l_2^2/3$; `frame_gravity_arm` of `None`
     means $l_2$ as the paper writes (2b).
+
+    The criterion: `weights` maps term names (`jboom.TERMS`) to weights, with `torque` weighted
+    1 unless given; `rate_weight` is $\\delta$ (s) in the torque term
+    $\\sqrt{\\frac1T\\int (M^2 + \\delta^2\\dot M^2)dt}$; `ends` is `"rest"` or `"smooth"`.
+    `gtol` of `None` means 1e-8, or 1e-6 when a term needs the simulation (the optimum's value
+    is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below the simulation's
+    accuracy, while its round-off keeps the decrement from reaching 1e-8).
     """
 
     duration: float = 1.0
@@ -46,9 +53,12 @@ class OptimizeConfig:
     frame_mount: float = 1.0
     n_control: int = 20
     degree: int = 5
+    ends: str = "rest"
+    rate_weight: float = 0.0
+    weights: dict = dataclasses.field(default_factory=dict)
     frame_start: str = "zero"
     max_iterations: int = 200
-    gtol: float = 1e-8
+    gtol: float | None = None
     n_save: int = 1001
 
     def __post_init__(self):
@@ -64,6 +74,8 @@ class OptimizeConfig:
                         f"frame_start must be one of {FRAME_STARTS}, got {value!r}."
                     )
                 continue
+            if field.name in ("ends", "weights"):
+                continue  # checked by the model objects below
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ParameterError(
                     f"{field.name} must be a number, got {value!r} ({type(value).__name__})."
@@ -79,6 +91,7 @@ class OptimizeConfig:
         self.parameters()
         self.manoeuvre()
         self.space()
+        self.criterion()
         self.minimise_settings()
 
     @classmethod
@@ -122,12 +135,38 @@ class OptimizeConfig:
     def space(self):
         from ._trajectory import SplineSpace
 
-        return SplineSpace(n_control=self.n_control, degree=self.degree, ends="rest")
+        return SplineSpace(n_control=self.n_control, degree=self.degree, ends=self.ends)
+
+    def criterion(self):
+        """The `WeightedCriterion` (simulated terms use equal steps, 20 per frame period)."""
+        from ._criteria import WeightedCriterion
+        from ._simulation import SimulationSettings, fixed_steps_for
+
+        if not isinstance(self.weights, dict):
+            raise ParameterError(
+                f"weights must be a mapping of term to weight, got {self.weights!r}."
+            )
+        for name, value in self.weights.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(f"the weight of {name!r} must be a number, got {value!r}.")
+        weights = {"torque": 1.0, **self.weights}
+        steps = fixed_steps_for(self.parameters(), self.duration)
+        return WeightedCriterion(
+            weights,
+            self.rate_weight,
+            frame_start=self.frame_start,
+            simulation=SimulationSettings(fixed_steps=steps),
+        )
+
+    def effective_gtol(self) -> float:
+        if self.gtol is not None:
+            return self.gtol
+        return 1e-6 if self.criterion().needs_simulation else 1e-8
 
     def minimise_settings(self):
         from ._minimise import MinimiseSettings
 
-        return MinimiseSettings(max_iterations=self.max_iterations, gtol=self.gtol)
+        return MinimiseSettings(max_iterations=self.max_iterations, gtol=self.effective_gtol())
 
 
 def load_config_file(path: str | Path) -> dict:

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from ._config import OptimizeConfig
-from ._criteria import RMSTorque
+from ._criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
 from ._dynamics import check_geometry
 from ._errors import OptimisationError
 from ._minimise import Status
@@ -43,10 +43,19 @@ def _rms(values, t):
     return float(np.sqrt(np.trapezoid(np.asarray(values) ** 2, np.asarray(t)) / float(t[-1])))
 
 
+def _criterion_name(config: OptimizeConfig) -> str:
+    """`rms_torque` (eq. 5), `torque_rate` (the comprehensive criterion) or `weighted`."""
+    if any(w != 0 for name, w in config.weights.items() if name != "torque"):
+        return "weighted"
+    if config.weights.get("torque", 1.0) != 1.0:
+        return "weighted"
+    return "torque_rate" if config.rate_weight > 0 else "rms_torque"
+
+
 def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
     params = config.parameters()
-    criterion = RMSTorque()
+    criterion = config.criterion()
     result = optimise_motion(
         params, config.manoeuvre(), config.space(), criterion, config.minimise_settings()
     )
@@ -54,7 +63,7 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
         raise OptimisationError(
             f"the optimiser did not converge in {config.max_iterations} iterations (status "
             f"{Status(int(result.status)).name}, Newton decrement {float(result.decrement):.3g}"
-            f" > gtol {config.gtol:g}). Raise --max-iterations, or loosen --gtol."
+            f" > gtol {config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
         )
     settings = SimulationSettings()
     simulation = simulate(
@@ -66,12 +75,21 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     )
     check_simulation(simulation, settings)
     check_geometry(params, simulation.psi, simulation.t)
+    motion = result.motion
+    residual = residual_amplitude(
+        params, motion(motion.duration), simulation.phi[-1], simulation.phi_dot[-1]
+    )
     sim = simulation
     summary = {
-        "rms_torque": float(result.criterion),
+        "rms_torque": float(np.sqrt(mean_square_torque(params, motion))),
+        "rms_torque_rate": float(np.sqrt(mean_square_torque_rate(params, motion))),
         "peak_torque": float(np.max(np.abs(sim.torque))),
         "criterion": float(result.criterion),
-        "criterion_name": "rms_torque",
+        "criterion_name": _criterion_name(config),
+        "weights": {name: float(w) for name, w in criterion.weights.items()},
+        "rate_weight": float(config.rate_weight),
+        "ends": config.ends,
+        "residual_amplitude": float(np.rad2deg(residual)),
         "duration": float(config.duration),
         "converged": True,
         "iterations": int(result.iterations),
@@ -88,6 +106,10 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
         "mode": "boom",
         "units": {
             "rms_torque": "N m",
+            "rms_torque_rate": "N m/s",
+            "criterion": "N m (S sqrt(loss), an equivalent torque)",
+            "rate_weight": "s",
+            "residual_amplitude": "deg",
             "peak_torque": "N m",
             "duration": "s",
             "alpha_min": "deg",

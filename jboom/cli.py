@@ -35,9 +35,18 @@ _MODEL_OPTIONS = (
     ("boom_mount", float, "Cylinder mount on the boom a1, m."),
     ("frame_mount", float, "Cylinder mount on the frame a2, m."),
     ("n_control", int, "Number of B-spline control points."),
-    ("degree", int, "B-spline degree."),
+    ("degree", int, "B-spline degree (>= 4 keeps the torque rate continuous)."),
+    (
+        "rate_weight",
+        float,
+        "delta (s) of the torque-rate criterion sqrt(mean(M^2 + delta^2 M'^2)).",
+    ),
     ("max_iterations", int, "Optimiser iteration cap."),
-    ("gtol", float, "Convergence tolerance on the Newton decrement."),
+    (
+        "gtol",
+        float,
+        "Convergence tolerance on the Newton decrement [default: 1e-8; 1e-6 with simulated terms].",
+    ),
     ("n_save", int, "Number of saved time points."),
 )
 
@@ -63,6 +72,20 @@ def _configure_jax() -> None:
         jax.config.update("jax_compilation_cache_dir", cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+def _parse_weights(values) -> dict:
+    """`("deflection=1", "residual=10")` -> `{"deflection": 1.0, "residual": 10.0}`."""
+    weights = {}
+    for item in values:
+        name, sep, number = item.partition("=")
+        try:
+            weights[name.strip()] = float(number)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise click.BadParameter(f"expected TERM=WEIGHT (e.g. residual=10), got {item!r}.")
+    return weights
 
 
 def _fail(error: Exception) -> None:
@@ -102,6 +125,21 @@ def _model_options(function):
     help="Frame start: phi(0) = phi0 (the paper) or static equilibrium under the load.",
 )
 @click.option(
+    "--ends",
+    type=click.Choice(["rest", "smooth"]),
+    default="rest",
+    help="End conditions: rest (a = a0/aT, a' = 0) or smooth (also a'' = 0: no torque jump).",
+)
+@click.option(
+    "--weight",
+    "weights",
+    multiple=True,
+    metavar="TERM=W",
+    callback=lambda ctx, param, value: _parse_weights(value),
+    help="Weight of a criterion term (repeatable): torque (default 1), torque_rate, "
+    "deflection, residual, peak_rod_force, rms_rod_force. Each term is normalised (docs/criteria.md).",
+)
+@click.option(
     "--config",
     "config_file",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -117,7 +155,8 @@ def _model_options(function):
 @click.option("--no-plots", is_flag=True, help="Do not draw figures.")
 @click.pass_context
 def optimize(ctx, config_file, out, as_json, no_plots, **options):
-    """Optimise the boom's motion for the minimum RMS drive torque (paper eq. 5)."""
+    """Optimise the boom's motion for the minimum RMS drive torque (paper eq. 5), or for the
+    torque-rate criterion (--rate-weight) or a weighted sum of terms (--weight)."""
     from click.core import ParameterSource
 
     try:
@@ -144,8 +183,9 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         if not no_plots:
             from ._plotting import figure_png, overview_figure
 
+            name = run.summary["criterion_name"].replace("_", " ")
             title = (
-                f"RMS-torque optimum: {config.alpha_start:g}° → {config.alpha_end:g}° in "
+                f"{name} optimum: {config.alpha_start:g}° → {config.alpha_end:g}° in "
                 f"{config.duration:g} s, c = {config.stiffness:g} N/m"
             )
             files["overview.png"] = figure_png(overview_figure(arrays, title))
@@ -160,9 +200,10 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
     else:
         s = summary
         click.echo(
-            f"RMS torque {s['rms_torque']:.2f} N m (peak {s['peak_torque']:.0f} N m), "
-            f"converged in {s['iterations']} iterations; frame angle "
-            f"{s['phi_min']:.3f}..{s['phi_max']:.3f} deg. Results in {out}/"
+            f"RMS torque {s['rms_torque']:.2f} N m (peak {s['peak_torque']:.0f} N m, RMS rate "
+            f"{s['rms_torque_rate']:.0f} N m/s), criterion {s['criterion']:.2f} N m, converged "
+            f"in {s['iterations']} iterations; frame angle {s['phi_min']:.3f}..{s['phi_max']:.3f}"
+            f" deg, residual vibration {s['residual_amplitude']:.4f} deg. Results in {out}/"
         )
 
 

@@ -166,8 +166,8 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         for name, value in options.items():
             if name not in values or ctx.get_parameter_source(name) != ParameterSource.DEFAULT:
                 values[name] = value
+        _configure_jax()  # before any JAX array exists: the configuration's checks build some
         config = OptimizeConfig.from_mapping(values)
-        _configure_jax()
         from ._io import json_bytes, npz_bytes, write_directory
         from ._provenance import provenance
         from ._runs import run_optimize

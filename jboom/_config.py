@@ -29,7 +29,8 @@ class OptimizeConfig:
 
     The criterion: `weights` maps term names (`jboom.TERMS`) to weights, with `torque` weighted
     1 unless given; `rate_weight` is $\\delta$ (s) in the torque term
-    $\\sqrt{\\frac1T\\int (M^2 + \\delta^2\\dot M^2)dt}$; `ends` is `"rest"` or `"smooth"`.
+    $\\sqrt{\\frac1T\\int (M^2 + \\delta^2\\dot M^2)dt}$; `ends` is `"rest"` or `"smooth"`;
+    `monotone` restricts the motion to no reverse motion (monotone control points, exact).
     `gtol` of `None` means 1e-8, or 1e-6 when a term needs the simulation (the optimum's value
     is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below the simulation's
     accuracy, while its round-off keeps the decrement from reaching 1e-8).
@@ -54,6 +55,7 @@ class OptimizeConfig:
     n_control: int = 20
     degree: int = 5
     ends: str = "rest"
+    monotone: bool = False
     rate_weight: float = 0.0
     weights: dict = dataclasses.field(default_factory=dict)
     frame_start: str = "zero"
@@ -76,6 +78,10 @@ class OptimizeConfig:
                 continue
             if field.name in ("ends", "weights"):
                 continue  # checked by the model objects below
+            if field.name == "monotone":
+                if not isinstance(value, bool):
+                    raise ParameterError(f"monotone must be true or false, got {value!r}.")
+                continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ParameterError(
                     f"{field.name} must be a number, got {value!r} ({type(value).__name__})."
@@ -135,7 +141,9 @@ class OptimizeConfig:
     def space(self):
         from ._trajectory import SplineSpace
 
-        return SplineSpace(n_control=self.n_control, degree=self.degree, ends=self.ends)
+        return SplineSpace(
+            n_control=self.n_control, degree=self.degree, ends=self.ends, monotone=self.monotone
+        )
 
     def criterion(self):
         """The `WeightedCriterion` (simulated terms use equal steps, 20 per frame period)."""

@@ -62,7 +62,11 @@ def solve_motion(
     """The pure optimisation (no checks, no exceptions): `jit`-, `vmap`- and `grad`-friendly.
 
     Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
-    points.
+    points (for a monotone `space`, the increment parameters $z$: see `SplineSpace.free_part`).
+
+    **Monotone motion** (`space.monotone`): the loss is minimised over the parameters $z$ of the
+    monotone set (`jboom._trajectory`), plus $(\\lVert z\\rVert^2 - 1)^2$ to pin their scale; the
+    reported `criterion` is the criterion alone.
 
     A criterion whose loss needs a simulation (`criterion.needs_simulation`, e.g. a
     `WeightedCriterion` with a frame term) is always minimised by preconditioned L-BFGS, with
@@ -83,8 +87,12 @@ def solve_motion(
         initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
         initial_free = space.free_part(initial)
 
-    def loss_at(free, params, manoeuvre):
+    def criterion_loss(free, params, manoeuvre):
         return criterion.loss(params, space.motion(free, manoeuvre))
+
+    def loss_at(free, params, manoeuvre):
+        # A monotone space's parameters are scale-invariant: pin the scale (see _trajectory).
+        return criterion_loss(free, params, manoeuvre) + space.scale_penalty(free)
 
     constants = jax.lax.stop_gradient((params, manoeuvre, initial_free))
     hessian = None
@@ -94,7 +102,7 @@ def solve_motion(
 
         def preconditioner(free):
             motion = space.motion(free, constants[1])
-            return criterion.preconditioner_loss(constants[0], motion)
+            return criterion.preconditioner_loss(constants[0], motion) + space.scale_penalty(free)
 
         hessian = jax.hessian(preconditioner)(constants[2])
     result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
@@ -109,7 +117,8 @@ def solve_motion(
         free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
     else:  # no implicit differentiation through a simulation (see the docstring)
         free = result.x
-    value = loss_at(free, params, manoeuvre)
+    value = criterion_loss(free, params, manoeuvre)
+    # The history holds loss + scale penalty; the penalty is ~0 after the first Newton steps.
     return OptimisationResult(
         motion=space.motion(free, manoeuvre),
         criterion=criterion.from_loss(params, value),

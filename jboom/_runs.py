@@ -43,6 +43,14 @@ def _rms(values, t):
     return float(np.sqrt(np.trapezoid(np.asarray(values) ** 2, np.asarray(t)) / float(t[-1])))
 
 
+def _overshoot(alpha, alpha_start: float, alpha_end: float) -> float:
+    """How far (deg) the sampled motion passes beyond its end angles, in either direction:
+    $\\max(\\max_t \\alpha - \\max(\\alpha_0, \\alpha_T),\\ \\min(\\alpha_0, \\alpha_T) - \\min_t\\alpha, 0)$."""
+    alpha = np.rad2deg(np.asarray(alpha))
+    high, low = max(alpha_start, alpha_end), min(alpha_start, alpha_end)
+    return float(max(np.max(alpha) - high, low - np.min(alpha), 0.0))
+
+
 def _criterion_name(config: OptimizeConfig) -> str:
     """`rms_torque` (eq. 5), `torque_rate` (the comprehensive criterion) or `weighted`."""
     if any(w != 0 for name, w in config.weights.items() if name != "torque"):
@@ -89,6 +97,8 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
         "weights": {name: float(w) for name, w in criterion.weights.items()},
         "rate_weight": float(config.rate_weight),
         "ends": config.ends,
+        "monotone": bool(config.monotone),
+        "overshoot": _overshoot(sim.alpha, config.alpha_start, config.alpha_end),
         "residual_amplitude": float(np.rad2deg(residual)),
         "duration": float(config.duration),
         "converged": True,
@@ -113,6 +123,7 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
             "peak_torque": "N m",
             "duration": "s",
             "alpha_min": "deg",
+            "overshoot": "deg (how far alpha passes its end angles; 0 = never)",
             "phi_min": "deg",
             "peak_rod_force": "N",
         },

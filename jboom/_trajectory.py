@@ -12,6 +12,26 @@ depend only on the first (last) $k + 1$ control points, so
 - `"smooth"` also sets $\\ddot\\alpha = 0$ at both ends ($c_2 = \\alpha_0$, $c_{n-3} = \\alpha_T$), so
   the torque starts and ends at the static holding torque.
 Only the remaining $n - 2k$ control points are free.
+
+**Monotone motion** (`SplineSpace(..., monotone=True)`: no reverse motion). A B-spline's
+derivative is the B-spline of degree $p - 1$ whose control points are
+$p\\,(c_{i+1} - c_i)/(u_{i+p+1} - u_{i+1})$; by the convex-hull property, control points that
+are monotone in the direction of the move make $\\alpha$ monotone, so it never passes
+$\\alpha_T$ (or $\\alpha_0$). The condition is sufficient, not necessary: it is the exact
+image of the parametrisation below, a slightly smaller set than all monotone splines, and the
+gap closes as $n$ grows. With $\\Delta = \\alpha_T - \\alpha_0$ and the $m + 1$ increments
+$d_j$ between consecutive control points from $c_{k-1} = \\alpha_0$ to $c_{n-k} = \\alpha_T$
+($m = n - 2k$ free points), the monotone set is the scaled simplex $d_j\\,\\mathrm{sign}\\Delta \\ge 0$,
+$\\sum_j d_j = \\Delta$. It is parametrised by $z \\in \\mathbb R^{m+1}$,
+$$d_j = \\Delta\\,\\frac{z_j^2}{\\lVert z\\rVert^2},\\qquad c_{k+i} = \\alpha_0 + \\sum_{j \\le i} d_j,$$
+whose image is exactly the simplex, including its faces ($z_j = 0$ gives $d_j = 0$, a flat
+stretch at an end). At a constrained optimum with strict complementarity the multiplier
+$\\mu_j > 0$ of an active $d_j \\ge 0$ becomes the curvature $2\\mu_j\\Delta/\\lVert z\\rVert^2 > 0$ in
+$z_j$, so the minimum in $z$ is non-degenerate and Newton's method keeps its quadratic
+convergence (no bounds, no active set). The loss is invariant under $z \\to \\lambda z$: the
+optimiser adds $(\\lVert z\\rVert^2 - 1)^2$, which pins the scale without moving the minimiser.
+Stationary points with some $z_j = 0$ and the wrong multiplier sign are saddles; starting
+inside the simplex (every $d_j > 0$, see `free_part`) the descent method does not stop there.
 """
 
 from __future__ import annotations
@@ -71,8 +91,11 @@ class SplineSpace:
     degree: int = 5
     ends: str = "rest"
     quadrature_order: int = 8
+    monotone: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.monotone, bool):
+            raise ParameterError(f"monotone must be True or False, got {self.monotone!r}.")
         if self.ends not in END_CONDITIONS:
             raise ParameterError(
                 f"ends must be one of {sorted(END_CONDITIONS)}, got {self.ends!r}."
@@ -103,7 +126,31 @@ class SplineSpace:
 
     @property
     def n_free(self) -> int:
+        """Length of the `free` vector the optimiser works on: the $n - 2k$ free control
+        points, or the $n - 2k + 1$ increment parameters $z$ of a monotone space."""
+        return self.n_interior + (1 if self.monotone else 0)
+
+    @property
+    def n_interior(self) -> int:
+        """Control points not fixed by the end condition, $n - 2k$."""
         return self.n_control - 2 * self.n_fixed
+
+    def interior_points(self, free, alpha_start, alpha_end):
+        """The $n - 2k$ control points between the fixed ends, from `free` (for a monotone
+        space, $c_{k+i} = \\alpha_0 + \\Delta\\sum_{j\\le i} z_j^2/\\lVert z\\rVert^2$)."""
+        free = jnp.asarray(free)
+        if not self.monotone:
+            return free
+        fractions = jnp.cumsum(free**2)[:-1] / jnp.sum(free**2)
+        return alpha_start + (alpha_end - alpha_start) * fractions
+
+    def scale_penalty(self, free):
+        """$(\\lVert z\\rVert^2 - 1)^2$ for a monotone space (zero otherwise): added to the loss
+        by the optimiser to remove the scale invariance of $z$; it does not move the
+        minimiser."""
+        if not self.monotone:
+            return jnp.zeros((), dtype=jnp.asarray(free).dtype)
+        return (jnp.sum(jnp.asarray(free) ** 2) - 1.0) ** 2
 
     @property
     def n_intervals(self) -> int:
@@ -111,13 +158,28 @@ class SplineSpace:
 
     def assemble(self, free, alpha_start, alpha_end):
         """Full control-point vector from the free ones, with the ends fixed exactly."""
-        free = jnp.asarray(free)
+        free = self.interior_points(free, alpha_start, alpha_end)
         start = jnp.broadcast_to(alpha_start, (self.n_fixed,)).astype(free.dtype)
         end = jnp.broadcast_to(alpha_end, (self.n_fixed,)).astype(free.dtype)
         return jnp.concatenate([start, free, end])
 
-    def free_part(self, coefficients):
-        return coefficients[self.n_fixed : self.n_control - self.n_fixed]
+    def free_part(self, coefficients, *, interior_floor: float = 1e-3):
+        """The `free` vector of a full control-point vector (the inverse of `assemble`).
+
+        For a monotone space: $z_j = (d_j/\\Delta)^{1/2}$ of the increments, after each
+        fraction $d_j/\\Delta$ is floored at `interior_floor`$/(m+1)$ and the fractions are
+        renormalised, so the result lies strictly inside the simplex (a start on a face
+        could not leave it: $\\partial d_j/\\partial z_j = 0$ at $z_j = 0$) and a
+        non-monotone input is projected onto the monotone set. Exact for a strictly monotone
+        input when `interior_floor` is 0."""
+        coefficients = jnp.asarray(coefficients)
+        k = self.n_fixed
+        if not self.monotone:
+            return coefficients[k : self.n_control - k]
+        span = coefficients[-1] - coefficients[0]
+        fractions = jnp.diff(coefficients[k - 1 : self.n_control - k + 1]) / span
+        fractions = jnp.maximum(fractions, interior_floor / fractions.size)
+        return jnp.sqrt(fractions / jnp.sum(fractions))
 
     def initial_coefficients(self, alpha_start, alpha_end):
         """Control points of the quintic rest-to-rest motion

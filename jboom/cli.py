@@ -131,6 +131,11 @@ def _model_options(function):
     help="End conditions: rest (a = a0/aT, a' = 0) or smooth (also a'' = 0: no torque jump).",
 )
 @click.option(
+    "--monotone/--no-monotone",
+    default=False,
+    help="No reverse motion: monotone spline control points, so alpha never passes its ends.",
+)
+@click.option(
     "--weight",
     "weights",
     multiple=True,

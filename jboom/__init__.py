@@ -13,6 +13,13 @@ __version__ = importlib.metadata.version("jboom")
 
 #: public name -> private module that defines it
 _EXPORTS = {
+    "BASELINES": "_baselines",
+    "ShapedMotion": "_baselines",
+    "baseline_motion": "_baselines",
+    "cubic_motion": "_baselines",
+    "input_shaped_motion": "_baselines",
+    "motion_measures": "_baselines",
+    "quintic_motion": "_baselines",
     "RMSTorque": "_criteria",
     "TERMS": "_criteria",
     "TorqueRate": "_criteria",
@@ -89,6 +96,13 @@ def __dir__():
 
 
 if TYPE_CHECKING:
+    from ._baselines import BASELINES as BASELINES
+    from ._baselines import ShapedMotion as ShapedMotion
+    from ._baselines import baseline_motion as baseline_motion
+    from ._baselines import cubic_motion as cubic_motion
+    from ._baselines import input_shaped_motion as input_shaped_motion
+    from ._baselines import motion_measures as motion_measures
+    from ._baselines import quintic_motion as quintic_motion
     from ._criteria import TERMS as TERMS
     from ._criteria import RMSTorque as RMSTorque
     from ._criteria import TorqueRate as TorqueRate

@@ -29,6 +29,11 @@ _EXPORTS = {
     "mean_square_torque_rate": "_criteria",
     "residual_amplitude": "_criteria",
     "torque_rate": "_criteria",
+    "CylinderSimulation": "_cylinder",
+    "cylinder_end_angles": "_cylinder",
+    "evaluate_cylinder_motion": "_cylinder",
+    "held_frame_angle": "_cylinder",
+    "simulate_cylinder": "_cylinder",
     "boom_torque": "_dynamics",
     "check_geometry": "_dynamics",
     "cylinder_length": "_dynamics",
@@ -51,6 +56,9 @@ _EXPORTS = {
     "optimise_motion": "_optimise",
     "solve_motion": "_optimise",
     "BoomParameters": "_parameters",
+    "OpenLoopResponse": "_robust",
+    "RobustCriterion": "_robust",
+    "open_loop_response": "_robust",
     "FRAME_STARTS": "_simulation",
     "FrameMeasures": "_simulation",
     "Simulation": "_simulation",
@@ -112,6 +120,11 @@ if TYPE_CHECKING:
     from ._criteria import mean_square_torque_rate as mean_square_torque_rate
     from ._criteria import residual_amplitude as residual_amplitude
     from ._criteria import torque_rate as torque_rate
+    from ._cylinder import CylinderSimulation as CylinderSimulation
+    from ._cylinder import cylinder_end_angles as cylinder_end_angles
+    from ._cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
+    from ._cylinder import held_frame_angle as held_frame_angle
+    from ._cylinder import simulate_cylinder as simulate_cylinder
     from ._dataset import load_sweep as load_sweep
     from ._dynamics import boom_torque as boom_torque
     from ._dynamics import check_geometry as check_geometry
@@ -136,6 +149,9 @@ if TYPE_CHECKING:
     from ._optimise import optimise_motion as optimise_motion
     from ._optimise import solve_motion as solve_motion
     from ._parameters import BoomParameters as BoomParameters
+    from ._robust import OpenLoopResponse as OpenLoopResponse
+    from ._robust import RobustCriterion as RobustCriterion
+    from ._robust import open_loop_response as open_loop_response
     from ._simulation import FRAME_STARTS as FRAME_STARTS
     from ._simulation import FrameMeasures as FrameMeasures
     from ._simulation import Simulation as Simulation

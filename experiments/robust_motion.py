@@ -1,0 +1,189 @@
+"""Robust motion: one motion optimised for a range of base stiffness, against the nominal
+optimum at c0, both executed open-loop on stiffness values off the design point (boom-angle
+mode: the drive imposes the same alpha(t) whatever the real stiffness).
+
+    python experiments/robust_motion.py [--out results/robust_motion] [--docs]
+
+Base criterion: `WeightedCriterion({"torque": 1, "residual": W})`, frame starting at
+equilibrium. Motions compared:
+- `rms_torque`: the RMS-torque optimum (eq. 5; blind to the frame);
+- `nominal`: the base criterion's optimum at c0 = 5e5 N/m;
+- `robust_mean`: `RobustCriterion(base, sample, "mean")`, sample log-spaced over the design
+  range [c0/2, 2 c0];
+- `robust_worst`: the same with the smooth worst case.
+Each is then run open-loop (`jboom.open_loop_response`) on a wider grid of c.
+
+With SMOKE=1 the sizes shrink. Writes `results.json`, `arrays.npz`, `config.json`,
+`provenance.json` and `robust_*.png`, atomically; `--docs` copies the figures to docs/figures/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import jboom  # noqa: E402
+from jboom._io import json_bytes, npz_bytes, write_directory  # noqa: E402
+from jboom._plotting import figure_png, pyplot  # noqa: E402
+from jboom._provenance import provenance  # noqa: E402
+
+SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
+CONFIG = {
+    "duration_s": 1.0,
+    "alpha_start_deg": 45.0,
+    "alpha_end_deg": 85.0,
+    "stiffness_nominal": 5e5,
+    "design_range": [2.5e5, 1e6],
+    "design_sample_size": 3 if SMOKE else 5,
+    "aggregates": ["mean"] if SMOKE else ["mean", "worst"],
+    "sharpness": 200.0,
+    "weights": {"torque": 1.0, "residual": 10.0},
+    "frame_start": "equilibrium",
+    "loss_steps_per_period": 20,
+    "evaluation_grid": {"start": 1e5, "stop": 2e6, "n": 5 if SMOKE else 41},
+    "n_control": 10 if SMOKE else 20,
+    "degree": 5,
+    "gtol": 1e-6,
+    "max_iterations": 40 if SMOKE else 300,
+    "smoke": SMOKE,
+}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="results/robust_motion")
+    parser.add_argument("--docs", action="store_true", help="copy the figures to docs/figures")
+    args = parser.parse_args(argv)
+
+    c0 = CONFIG["stiffness_nominal"]
+    params = jboom.BoomParameters(stiffness=c0)
+    manoeuvre = jboom.Manoeuvre(
+        np.deg2rad(CONFIG["alpha_start_deg"]),
+        np.deg2rad(CONFIG["alpha_end_deg"]),
+        CONFIG["duration_s"],
+    )
+    space = jboom.SplineSpace(n_control=CONFIG["n_control"], degree=CONFIG["degree"])
+    settings = jboom.MinimiseSettings(gtol=CONFIG["gtol"], max_iterations=CONFIG["max_iterations"])
+    sample = np.geomspace(*CONFIG["design_range"], CONFIG["design_sample_size"])
+    grid = np.geomspace(
+        CONFIG["evaluation_grid"]["start"],
+        CONFIG["evaluation_grid"]["stop"],
+        CONFIG["evaluation_grid"]["n"],
+    )
+    steps = jboom.fixed_steps_for(
+        jboom.BoomParameters(stiffness=sample.max()),
+        CONFIG["duration_s"],
+        CONFIG["loss_steps_per_period"],
+    )
+    base = jboom.WeightedCriterion(
+        CONFIG["weights"],
+        frame_start=CONFIG["frame_start"],
+        simulation=jboom.SimulationSettings(fixed_steps=steps),
+    )
+    criteria = {"rms_torque": None, "nominal": base}
+    for aggregate in CONFIG["aggregates"]:
+        criteria[f"robust_{aggregate}"] = jboom.RobustCriterion(
+            base, sample, aggregate, sharpness=CONFIG["sharpness"]
+        )
+
+    motions, optimiser, responses = {}, {}, {}
+    for name, criterion in criteria.items():
+        t0 = time.perf_counter()
+        result = jboom.optimise_motion(params, manoeuvre, space, criterion, settings)
+        optimiser[name] = {
+            "criterion_N_m": float(result.criterion),
+            "converged": bool(result.converged),
+            "status": int(result.status),
+            "iterations": int(result.iterations),
+            "seconds": time.perf_counter() - t0,
+        }
+        motions[name] = result.motion
+    for name, motion in motions.items():
+        responses[name] = jboom.open_loop_response(
+            params, motion, grid, criterion=base, frame_start=CONFIG["frame_start"]
+        )
+
+    in_range = (grid >= sample.min()) & (grid <= sample.max())
+    summary = {"design_sample": sample, "optimiser": optimiser, "motions": {}}
+    for name, r in responses.items():
+        residual = np.asarray(r.residual_amplitude)
+        value = np.asarray(r.criterion)
+        nominal_index = int(np.argmin(np.abs(grid - c0)))
+        summary["motions"][name] = {
+            "rms_torque_N_m": float(np.asarray(r.rms_torque)[0]),
+            "rms_torque_spread_over_c": float(np.ptp(np.asarray(r.rms_torque))),
+            "residual_at_c0_deg": float(np.rad2deg(residual[nominal_index])),
+            "residual_max_in_design_range_deg": float(np.rad2deg(residual[in_range].max())),
+            "residual_mean_in_design_range_deg": float(np.rad2deg(residual[in_range].mean())),
+            "residual_max_on_grid_deg": float(np.rad2deg(residual.max())),
+            "criterion_max_in_design_range_N_m": float(value[in_range].max()),
+            "criterion_at_c0_N_m": float(value[nominal_index]),
+            "deflection_max_in_design_range_deg": float(
+                np.rad2deg(np.asarray(r.deflection_max)[in_range].max())
+            ),
+            "peak_rod_force_max_in_design_range_N": float(
+                np.asarray(r.peak_rod_force)[in_range].max()
+            ),
+            "all_succeeded": bool(np.all(np.asarray(r.succeeded))),
+        }
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
+    t = np.linspace(0.0, CONFIG["duration_s"], 401)
+    for name, r in responses.items():
+        axes[0].loglog(grid, np.rad2deg(np.asarray(r.residual_amplitude)), label=name)
+        axes[1].loglog(grid, np.asarray(r.criterion) / 1e3, label=name)
+        motion = motions[name]
+        torque = jboom.boom_torque(params, motion(t), motion(t, 2))
+        axes[2].plot(t, np.asarray(torque) / 1e3, label=name)
+    for ax in axes[:2]:
+        ax.axvspan(sample.min(), sample.max(), color="0.9", zorder=0)
+        ax.axvline(c0, color="0.5", lw=0.8)
+        ax.set_xlabel("real stiffness c (N/m)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("residual amplitude A_res (deg)")
+    axes[1].set_ylabel("torque + residual criterion (kN m)")
+    axes[2].set_xlabel("time t (s)")
+    axes[2].set_ylabel("drive torque M (kN m), the same at every c")
+    axes[2].grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(
+        f"Open-loop execution off the design point (T = {CONFIG['duration_s']:g} s; "
+        f"grey: design range, line: c0 = {c0:.0e} N/m)"
+    )
+    fig.tight_layout()
+    figures = {"robust_open_loop.png": figure_png(fig, dpi=80)}
+
+    arrays = {"grid": grid, "design_sample": sample}
+    for name, r in responses.items():
+        for field in ("residual_amplitude", "criterion", "deflection_max", "deflection_rms"):
+            arrays[f"{name}_{field}"] = np.asarray(getattr(r, field))
+        arrays[f"{name}_coefficients"] = np.asarray(motions[name].coefficients)
+    files = {
+        "results.json": json_bytes(summary),
+        "arrays.npz": npz_bytes(arrays),
+        "config.json": json_bytes(CONFIG),
+        "provenance.json": json_bytes(provenance(sys.argv)),
+        **figures,
+    }
+    out = Path(args.out)
+    write_directory(out, files)
+    if args.docs:
+        docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
+        for name in figures:
+            shutil.copyfile(out / name, docs / name)
+    print(json_bytes({"out": str(out), "optimiser": optimiser}).decode())
+
+
+if __name__ == "__main__":
+    main()

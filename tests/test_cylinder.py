@@ -1,0 +1,220 @@
+"""Cylinder mode: the coupled simulation against scipy's DOP853, its gradients against finite
+differences, the augmented Lagrangian on a problem with a known answer, and the CasADi/IPOPT
+transcription (the independent reference of the optimal-control problem)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.interpolate import BSpline
+from scipy.optimize import brentq
+
+import jboom
+from jboom._bspline import clamped_knots
+from jboom._constrained import ConstrainedSettings, augmented_lagrangian
+from jboom._cylinder import (
+    _problem,
+    cylinder_end_angles,
+    evaluate_cylinder_motion,
+    held_frame_angle,
+    simulate_cylinder,
+)
+from jboom._minimise import MinimiseSettings
+
+PAPER = dict(m1=300.0, m2=100.0, m=900.0, l1=4.0, l2=2.0, g=9.81)
+
+
+def _constants(c):
+    J = PAPER["m1"] * PAPER["l1"] ** 2 / 3 + PAPER["m"] * PAPER["l1"] ** 2
+    J2 = PAPER["m2"] * PAPER["l2"] ** 2 / 3
+    S = (PAPER["m"] + PAPER["m1"] / 2) * PAPER["g"] * PAPER["l1"]
+    w = PAPER["m2"] * PAPER["g"] * PAPER["l2"]
+    return J, J2, S, w, c * PAPER["l2"] ** 2
+
+
+def _reference(coefficients, T, c, ts):
+    """The coupled ODE written from the equations in numpy/scipy, integrated by DOP853."""
+    J, J2, S, w, k = _constants(c)
+    spline = BSpline(clamped_knots(len(coefficients), 5), np.asarray(coefficients), 5)
+    d2 = spline.derivative(2)
+
+    def held(psi):
+        def r(phi):
+            return -S * np.cos(psi + phi) - w * np.cos(phi) - k * phi
+
+        return brentq(r, -1, 1, xtol=1e-16)
+
+    def rhs(t, y):
+        psi, u = spline(t / T), d2(t / T) / T**2
+        phi, phi_dot, _ = y
+        spring = w * np.cos(phi) + k * phi
+        phi_ddot = (-J * u - S * np.cos(psi + phi) - spring) / (J2 + J)
+        torque = -J2 * phi_ddot - spring
+        return [phi_dot, phi_ddot, torque**2 / T]
+
+    y0 = [held(float(spline(0.0))), 0.0, 0.0]
+    sol = solve_ivp(rhs, (0, T), y0, method="DOP853", rtol=1e-13, atol=1e-15, t_eval=ts)
+    return sol.y
+
+
+def _quintic_psi(params, manoeuvre, n=20):
+    space = jboom.SplineSpace(n_control=n)
+    psi0, psiT = cylinder_end_angles(params, manoeuvre)
+    coefficients = space.initial_coefficients(psi0, psiT)
+    # A wiggle so that the test does not only see the quintic.
+    wiggle = 0.02 * jnp.sin(jnp.arange(n) * 1.3) * (jnp.arange(n) > 1) * (jnp.arange(n) < n - 2)
+    return jboom.BoomMotion(coefficients + wiggle, manoeuvre.duration, 5)
+
+
+@pytest.mark.parametrize("duration", [1.0, 3.0])
+def test_simulation_matches_dop853(duration):
+    params = jboom.BoomParameters()
+    psi = _quintic_psi(params, jboom.Manoeuvre(duration=duration))
+    sim = simulate_cylinder(params, psi, n_save=11)
+    phi, phi_dot, q = _reference(psi.coefficients, duration, 5e5, np.asarray(sim.t))
+    # Errors relative to the signal's size (phi crosses zero): 1e-8 of its maximum.
+    np.testing.assert_allclose(sim.phi, phi, rtol=0, atol=1e-8 * np.max(np.abs(phi)))
+    np.testing.assert_allclose(sim.phi_dot, phi_dot, rtol=0, atol=1e-8 * np.max(np.abs(phi_dot)))
+    np.testing.assert_allclose(sim.rms_torque, np.sqrt(q[-1]), rtol=1e-9)
+
+
+def test_equilibrium_is_a_fixed_point():
+    params = jboom.BoomParameters()
+    psi0, _ = cylinder_end_angles(params, jboom.Manoeuvre())
+    still = jboom.BoomMotion(jnp.full(8, psi0), jnp.asarray(1.0), 5)
+    sim = simulate_cylinder(params, still, n_save=5)
+    phi_eq = float(jboom.static_frame_angle(params, np.deg2rad(45.0)))
+    np.testing.assert_allclose(sim.phi, phi_eq, rtol=1e-12)
+    np.testing.assert_allclose(sim.alpha, np.deg2rad(45.0), rtol=1e-12)
+    _, _, S, _, _ = _constants(5e5)
+    np.testing.assert_allclose(sim.torque, S * np.cos(np.deg2rad(45.0)), rtol=1e-10)
+    assert float(sim.residual_amplitude) < 1e-12
+
+
+def test_held_equilibrium_matches_brentq():
+    params = jboom.BoomParameters(stiffness=2e5)
+    J, J2, S, w, k = _constants(2e5)
+    for psi in (0.3, 0.9, 1.4):
+        ref = brentq(
+            lambda p, psi=psi: -S * np.cos(psi + p) - w * np.cos(p) - k * p,
+            -1,
+            1,
+            xtol=1e-16,
+            rtol=4 * np.finfo(float).eps,
+        )
+        np.testing.assert_allclose(held_frame_angle(params, psi), ref, rtol=1e-13)
+
+
+def test_gradients_match_finite_differences():
+    params = jboom.BoomParameters()
+    manoeuvre = jboom.Manoeuvre(duration=1.0)
+    space = jboom.SplineSpace(n_control=12)
+    settings = jboom.SimulationSettings(rtol=1e-12, atol=1e-14)
+    _, loss, constraint, _, x0 = _problem(params, manoeuvre, space, settings, True)
+    x = x0 + 0.01 * jnp.cos(jnp.arange(x0.size))
+    direction = jnp.sin(1.0 + jnp.arange(x0.size))
+    eps = np.sqrt(np.finfo(float).eps) * 1.0
+
+    def values(y):
+        return jnp.concatenate([loss(y)[None], constraint(y)])
+
+    analytic = jax.jit(jax.jacrev(values))(x) @ direction
+    f = jax.jit(values)
+    fd = (f(x + eps * direction) - f(x - eps * direction)) / (2 * eps)
+    np.testing.assert_allclose(analytic, fd, rtol=1e-5)
+
+
+def test_augmented_lagrangian_known_answer():
+    # min (x0 - 2)^2 + 2 (x1 + 1)^2 + x0 x1  s.t.  x0^2 + x1 = 1; optimum by scipy's SLSQP.
+    from scipy.optimize import minimize
+
+    def f(x):
+        return (x[0] - 2) ** 2 + 2 * (x[1] + 1) ** 2 + x[0] * x[1]
+
+    def c(x):
+        return jnp.stack([x[0] ** 2 + x[1] - 1])
+
+    settings = ConstrainedSettings(inner=MinimiseSettings(method="newton"), ctol=1e-12)
+    out = augmented_lagrangian(f, c, jnp.zeros(2), settings)
+    ref = minimize(
+        lambda x: f(x),
+        np.zeros(2),
+        constraints={"type": "eq", "fun": lambda x: x[0] ** 2 + x[1] - 1},
+        method="SLSQP",
+        options={"ftol": 1e-15},
+    )
+    assert int(out.status) == jboom.Status.CONVERGED
+    assert float(out.violation) <= 1e-12
+    np.testing.assert_allclose(out.x, ref.x, rtol=1e-6)
+
+
+def test_open_loop_at_other_stiffness_matches_dop853():
+    design = jboom.BoomParameters()
+    psi = _quintic_psi(design, jboom.Manoeuvre(duration=1.0))
+    stiff = jboom.BoomParameters(stiffness=1.5e6)
+    sim = evaluate_cylinder_motion(psi, stiff, alpha_end=np.deg2rad(85.0), n_save=11)
+    phi, phi_dot, q = _reference(psi.coefficients, 1.0, 1.5e6, np.asarray(sim.t))
+    np.testing.assert_allclose(sim.phi, phi, rtol=0, atol=1e-8 * np.max(np.abs(phi)))
+    np.testing.assert_allclose(sim.rms_torque, np.sqrt(q[-1]), rtol=1e-9)
+    # The boom misses the target by the difference of the frame's deflections, at least.
+    assert abs(float(sim.alpha_end_error)) > 1e-4
+
+
+def test_bad_input_is_a_parameter_error():
+    params = jboom.BoomParameters()
+    psi = jboom.BoomMotion(jnp.linspace(0.8, 1.4, 8), jnp.asarray(-1.0), 5)
+    with pytest.raises(jboom.ParameterError, match="duration T=-1.0"):
+        evaluate_cylinder_motion(psi, params)
+    soft = jboom.BoomParameters(stiffness=5e3)  # k = 2e4 < S + w
+    ok = jboom.BoomMotion(jnp.linspace(0.8, 1.4, 8), jnp.asarray(1.0), 5)
+    with pytest.raises(jboom.ParameterError, match="c=5000 N/m"):
+        evaluate_cylinder_motion(ok, soft)
+    with pytest.raises(jboom.ParameterError, match="must be a jboom.BoomMotion"):
+        evaluate_cylinder_motion(np.zeros(3), params)
+
+
+# The independent reference: CasADi/IPOPT Hermite-Simpson collocation -----------------------
+
+#: Converged optimum, T = 1 s (Richardson, p = 4, from N = 800 and 1600; docs/cylinder-mode.md).
+CONVERGED_T1 = 50442.12267660
+BOOM_MODE_T1 = 50442.08  # the Euler-Poisson optimum without the terminal condition (design notes)
+
+
+def test_transcription_converges_and_prices_the_terminal_condition():
+    pytest.importorskip("casadi")
+    from jboom._transcription import solve_transcription
+
+    params = jboom.BoomParameters()
+    a0, aT = np.deg2rad(45.0), np.deg2rad(85.0)
+    r200 = solve_transcription(params, a0, aT, 1.0, 200)
+    r400 = solve_transcription(params, a0, aT, 1.0, 400)
+    assert r200.success and r400.success
+    # Errors measured in the refinement study: 4.5e-3 N m (N=200), 5.8e-5 N m (N=400), plus
+    # IPOPT's termination, which moved the N=400 value by 6e-4 N m between processes.
+    assert abs(r200.rms_torque - CONVERGED_T1) < 1e-2
+    assert abs(r400.rms_torque - CONVERGED_T1) < 1e-3
+    # The terminal rest costs torque: above the boom-mode optimum, which has no such condition.
+    assert r400.rms_torque > BOOM_MODE_T1 + 0.03
+
+
+def test_jboom_simulation_of_the_transcription_optimum():
+    """jboom's coupled simulation of the collocation's psi(t) reproduces its RMS torque and
+    ends at rest in equilibrium (two independent codes agreeing on the same motion)."""
+    pytest.importorskip("casadi")
+    from jboom._transcription import solve_transcription
+
+    params = jboom.BoomParameters()
+    ref = solve_transcription(params, np.deg2rad(45.0), np.deg2rad(85.0), 1.0, 400)
+    n = 200
+    space = jboom.SplineSpace(n_control=n)
+    basis = jboom._bspline.design_matrix(ref.t, n, 5)
+    psi0, psiT = ref.psi[0], ref.psi[-1]
+    fixed = np.zeros(n)
+    fixed[:2], fixed[-2:] = psi0, psiT
+    free, *_ = np.linalg.lstsq(basis[:, 2:-2], ref.psi - basis @ fixed, rcond=None)
+    psi = jboom.BoomMotion(space.assemble(free, psi0, psiT), jnp.asarray(1.0), 5)
+    sim = evaluate_cylinder_motion(psi, params, alpha_end=np.deg2rad(85.0))
+    np.testing.assert_allclose(float(sim.rms_torque), ref.rms_torque, rtol=1e-6)
+    d = float(params.static_moment / params.frame_spring_stiffness)
+    assert float(sim.residual_amplitude) < 1e-4 * d

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 
 from ._config import OptimizeConfig
@@ -60,6 +62,17 @@ def _criterion_name(config: OptimizeConfig) -> str:
     return "torque_rate" if config.rate_weight > 0 else "rms_torque"
 
 
+@eqx.filter_jit
+def _measures(params, motion, simulation):
+    """RMS torque, RMS torque rate and residual amplitude (rad), in one compiled call (eager
+    evaluation would compile each small operation separately, seconds in a cold process)."""
+    residual = residual_amplitude(
+        params, motion(motion.duration), simulation.phi[-1], simulation.phi_dot[-1]
+    )
+    rms = jnp.sqrt(mean_square_torque(params, motion))
+    return rms, jnp.sqrt(mean_square_torque_rate(params, motion)), residual
+
+
 def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
     params = config.parameters()
@@ -83,14 +96,11 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     )
     check_simulation(simulation, settings)
     check_geometry(params, simulation.psi, simulation.t)
-    motion = result.motion
-    residual = residual_amplitude(
-        params, motion(motion.duration), simulation.phi[-1], simulation.phi_dot[-1]
-    )
+    rms_torque, rms_torque_rate, residual = _measures(params, result.motion, simulation)
     sim = simulation
     summary = {
-        "rms_torque": float(np.sqrt(mean_square_torque(params, motion))),
-        "rms_torque_rate": float(np.sqrt(mean_square_torque_rate(params, motion))),
+        "rms_torque": float(rms_torque),
+        "rms_torque_rate": float(rms_torque_rate),
         "peak_torque": float(np.max(np.abs(sim.torque))),
         "criterion": float(result.criterion),
         "criterion_name": _criterion_name(config),

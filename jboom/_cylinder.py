@@ -450,6 +450,10 @@ def optimise_cylinder_motion(
     """Optimise the cylinder motion $\\psi(t)$ for the RMS torque (eq. 5) in cylinder mode, with
     the frame at rest in equilibrium at $T$ (`terminal_rest=True`, the rest-to-rest move).
 
+    **Status: experimental, not validated and not exported.** Measured (docs/cylinder-mode.md):
+    it is slow (tens of seconds per solve) and stops 0.3 % above the CasADi/IPOPT reference
+    optimum; do not use its results as optima yet.
+
     **Arguments:**
     - `params`: a `BoomParameters` (default: the paper's values).
     - `manoeuvre`: a `Manoeuvre` (default: 45 deg to 85 deg in 1 s).

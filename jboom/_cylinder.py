@@ -451,7 +451,7 @@ def optimise_cylinder_motion(
     the frame at rest in equilibrium at $T$ (`terminal_rest=True`, the rest-to-rest move).
 
     **Status: experimental, not validated and not exported.** Measured (docs/cylinder-mode.md):
-    it is slow (tens of seconds per solve) and stops 0.3 % above the CasADi/IPOPT reference
+    it is slow (tens of seconds per solve) and stops 0.25-0.55 % above the CasADi/IPOPT reference
     optimum; do not use its results as optima yet.
 
     **Arguments:**

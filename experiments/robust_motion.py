@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -33,7 +32,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, npz_bytes, write_directory  # noqa: E402
+from jboom._io import json_bytes, write_experiment  # noqa: E402
 from jboom._plotting import figure_png, pyplot  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
 
@@ -169,19 +168,16 @@ def main(argv=None):
         for field in ("residual_amplitude", "criterion", "deflection_max", "deflection_rms"):
             arrays[f"{name}_{field}"] = np.asarray(getattr(r, field))
         arrays[f"{name}_coefficients"] = np.asarray(motions[name].coefficients)
-    files = {
-        "results.json": json_bytes(summary),
-        "arrays.npz": npz_bytes(arrays),
-        "config.json": json_bytes(CONFIG),
-        "provenance.json": json_bytes(provenance(sys.argv)),
-        **figures,
-    }
-    out = Path(args.out)
-    write_directory(out, files)
-    if args.docs:
-        docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
-        for name in figures:
-            shutil.copyfile(out / name, docs / name)
+    docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
+    out = write_experiment(
+        args.out,
+        results=summary,
+        arrays=arrays,
+        config=CONFIG,
+        provenance=provenance(sys.argv),
+        figures=figures,
+        docs_figures=docs if args.docs else None,
+    )
     print(json_bytes({"out": str(out), "optimiser": optimiser}).decode())
 
 

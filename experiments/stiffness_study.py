@@ -16,7 +16,7 @@ for T = 1 s and 3 s (paper values otherwise, 45 deg -> 85 deg, boom-angle mode).
 
 With SMOKE=1 the grids shrink so that a test runs the script end to end. Writes `results.json`,
 `arrays.npz`, `config.json`, `provenance.json` and the figures `stiffness_*.png`; the folder
-appears at once (`jboom._io.write_directory`). `--docs` also copies the figures to
+appears at once (`jboom._io.write_experiment`). `--docs` also copies the figures to
 docs/figures/.
 """
 
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -38,7 +37,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, npz_bytes, write_directory  # noqa: E402
+from jboom._io import json_bytes, write_experiment  # noqa: E402
 from jboom._plotting import figure_png, pyplot  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
 
@@ -316,19 +315,16 @@ def main(argv=None):
         "stiffness_criteria.png": figure_png(criteria_figure(c_a, a, c_b, b), dpi=80),
         "stiffness_trajectories.png": figure_png(trajectories_figure(c_b, b, space.degree), dpi=80),
     }
-    files = {
-        "results.json": json_bytes(summary),
-        "arrays.npz": npz_bytes(arrays),
-        "config.json": json_bytes(CONFIG),
-        "provenance.json": json_bytes(provenance(sys.argv)),
-        **figures,
-    }
-    out = Path(args.out)
-    write_directory(out, files)
-    if args.docs:
-        docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
-        for name in figures:
-            shutil.copyfile(out / name, docs / name)
+    docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
+    out = write_experiment(
+        args.out,
+        results=summary,
+        arrays=arrays,
+        config=CONFIG,
+        provenance=provenance(sys.argv),
+        figures=figures,
+        docs_figures=docs if args.docs else None,
+    )
     print(json_bytes({"out": str(out), **summary["timing_s"]}).decode())
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["json_bytes", "npz_bytes", "write_directory"]
+__all__ = ["json_bytes", "npz_bytes", "write_directory", "write_experiment"]
 
 
 def _default(value):
@@ -61,3 +61,32 @@ def write_directory(out: Path, files: dict[str, bytes]) -> list[Path]:
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return [out / name for name in files]
+
+
+def write_experiment(
+    out: Path,
+    *,
+    results,
+    arrays: dict[str, np.ndarray],
+    config,
+    provenance: dict,
+    figures: dict[str, bytes],
+    docs_figures: Path | None = None,
+) -> Path:
+    """Write an experiment's standard outputs as the folder `out`, atomically:
+    `results.json`, `arrays.npz`, `config.json`, `provenance.json` and the PNG `figures`.
+    With `docs_figures`, also copy the figures there (for the docs pages)."""
+    out = Path(out)
+    files = {
+        "results.json": json_bytes(results),
+        "arrays.npz": npz_bytes(arrays),
+        "config.json": json_bytes(config),
+        "provenance.json": json_bytes(provenance),
+        **figures,
+    }
+    write_directory(out, files)
+    if docs_figures is not None:
+        docs_figures.mkdir(parents=True, exist_ok=True)
+        for name in figures:
+            shutil.copyfile(out / name, docs_figures / name)
+    return out

@@ -18,6 +18,7 @@ evaluate at traced points inside `jit`, `vmap` and `grad`).
 from __future__ import annotations
 
 import functools
+import math
 
 import jax.numpy as jnp
 import numpy as np
@@ -27,7 +28,9 @@ __all__ = [
     "derivative_matrix",
     "design_matrix",
     "evaluate",
+    "evaluate_piecewise",
     "gauss_legendre_nodes",
+    "taylor_matrix",
 ]
 
 
@@ -134,6 +137,56 @@ def design_matrix(x: np.ndarray, n_control: int, degree: int, derivative: int = 
     rows = np.arange(x.size)[:, None]
     basis[rows, first.reshape(-1)[:, None] + np.arange(p + 1)] = values.reshape(x.size, p + 1)
     return basis @ d
+
+
+@functools.cache
+def _taylor_matrix_cached(n_control: int, degree: int) -> np.ndarray:
+    n_intervals = n_control - degree
+    left = np.arange(n_intervals) / n_intervals
+    rows = [
+        design_matrix(left, n_control, degree, k) / math.factorial(k) for k in range(degree + 1)
+    ]
+    matrix = np.stack(rows, axis=1)
+    matrix.setflags(write=False)
+    return matrix
+
+
+def taylor_matrix(n_control: int, degree: int) -> np.ndarray:
+    """The spline's piecewise-polynomial (Taylor) form as a linear map of its control points.
+
+    On knot interval $i$, $x \\in [x_i, x_{i+1})$ with $x_i = i/K$,
+    $s(x) = \\sum_{k=0}^{p} a_{ik} (x - x_i)^k$, $a_{ik} = s^{(k)}(x_i^+)/k!$. Returns the
+    constant array $A$ of shape `(K, p + 1, n)` with $a_{ik} = (A c)_{ik}$ (built once, cached).
+    """
+    clamped_knots(n_control, degree)  # validates
+    return _taylor_matrix_cached(int(n_control), int(degree))
+
+
+def evaluate_piecewise(taylor, x, derivative: int = 0):
+    """Evaluate a spline in Taylor form at `x` in [0, 1] (JAX), equal to `evaluate` up to
+    round-off.
+
+    `taylor`: the coefficients $a_{ik}$, shape `(K, p + 1)` (`taylor_matrix(n, p) @ c`).
+    The interval is found arithmetically, $i = \\min(\\lfloor K x\\rfloor, K - 1)$ (the knots
+    are uniform; a point on a knot belongs to the interval on its right, as in `evaluate`), and
+    the local polynomial and its derivatives by Horner's rule: a handful of operations against
+    the Cox-de Boor recursion's $O(p^2)$, which keeps programs that evaluate
+    the spline at every solver stage small (faster to compile and to run).
+    """
+    n_intervals, order = taylor.shape
+    if not 0 <= derivative < order:
+        raise ValueError(f"derivative must be in 0..{order - 1}, got {derivative}")
+    x = jnp.asarray(x, dtype=taylor.dtype)
+    index = jnp.floor(x * n_intervals).astype(int)
+    index = index + (x >= (index + 1) / n_intervals)  # x K may round below an exact knot
+    index = jnp.clip(index, 0, n_intervals - 1)
+    u = x - index / n_intervals
+    a = jnp.take(taylor, index, axis=0)
+    value = jnp.zeros_like(x)
+    for k in range(order - 1, derivative - 1, -1):
+        factor = math.factorial(k) // math.factorial(k - derivative)
+        value = value * u + factor * a[..., k]
+    return value
 
 
 @functools.cache

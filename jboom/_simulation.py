@@ -189,8 +189,12 @@ def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
 
 
 def _boom_torque_fn(params: BoomParameters, motion: BoomMotion):
+    """$M(t)$ of eq. (4) along `motion`, evaluated through its piecewise-polynomial form (at
+    every solver stage: a small program, quick to compile and to run)."""
+    curve = motion.piecewise()
+
     def torque_fn(t):
-        return boom_torque(params, motion(t, 0), motion(t, 2))
+        return boom_torque(params, curve(t, 0), curve(t, 2))
 
     return torque_fn
 
@@ -304,11 +308,12 @@ def frame_measures(
     admissible stiffness that is not close to the stability limit).
     """
     duration = motion.duration
+    curve = motion.piecewise()  # cheap evaluation at every stage (see `_boom_torque_fn`)
 
     def field(t, y, params):
         phi, phi_dot, _, _ = y
-        alpha = motion(t, 0)
-        torque = boom_torque(params, alpha, motion(t, 2))
+        alpha = curve(t, 0)
+        torque = boom_torque(params, alpha, curve(t, 2))
         deflection = phi - static_frame_angle(params, alpha, iterations=equilibrium_iterations)
         force = rod_force(params, torque, alpha - phi)
         return (

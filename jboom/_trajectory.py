@@ -47,7 +47,7 @@ from . import _bspline
 from ._errors import ParameterError
 from ._validation import concrete_or_none, require
 
-__all__ = ["BoomMotion", "Manoeuvre", "SplineSpace", "END_CONDITIONS"]
+__all__ = ["BoomMotion", "Manoeuvre", "PiecewiseMotion", "SplineSpace", "END_CONDITIONS"]
 
 #: Number of control points fixed at each end, per end condition.
 END_CONDITIONS = {"rest": 2, "smooth": 3}
@@ -242,6 +242,12 @@ class BoomMotion(eqx.Module):
         value = _bspline.evaluate(self.coefficients, s, self.degree, derivative)
         return value / self.duration**derivative
 
+    def piecewise(self) -> PiecewiseMotion:
+        """The same motion in piecewise-polynomial form (`jboom._bspline.taylor_matrix`):
+        cheaper to evaluate at scattered times, e.g. at every stage of an ODE solver."""
+        matrix = jnp.asarray(_bspline.taylor_matrix(self.n_control, self.degree))
+        return PiecewiseMotion(matrix @ self.coefficients, self.duration)
+
     def on_quadrature(self, order: int = 8, max_derivative: int = 3):
         """Times $t_q$, weights $w_q$ with $\\sum_q w_q f(t_q) \\approx \\frac1T\\int_0^T f\\,dt$,
         and $[\\alpha, \\dot\\alpha, \\ddot\\alpha, \\dddot\\alpha]$ at $t_q$ (up to
@@ -254,3 +260,17 @@ class BoomMotion(eqx.Module):
             (jnp.asarray(b) @ self.coefficients) / self.duration**k for k, b in enumerate(matrices)
         ]
         return nodes * self.duration, jnp.asarray(weights), derivatives
+
+
+class PiecewiseMotion(eqx.Module):
+    """A `BoomMotion` in Taylor form: coefficients $a_{ik}$ (shape `(K, p + 1)`, normalised
+    time) per knot interval and the duration $T$ (s). Built by `BoomMotion.piecewise`; call it
+    like the motion itself."""
+
+    taylor: jnp.ndarray
+    duration: jnp.ndarray
+
+    def __call__(self, t, derivative: int = 0):
+        """$\\alpha^{(k)}(t)$ in rad/s$^k$ at times `t` (s) in $[0, T]$."""
+        s = jnp.asarray(t) / self.duration
+        return _bspline.evaluate_piecewise(self.taylor, s, derivative) / self.duration**derivative

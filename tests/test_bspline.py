@@ -29,6 +29,36 @@ def test_evaluate_matches_scipy(n, p):
         np.testing.assert_allclose(matrix @ c, expected, rtol=0, atol=1e-10 * scale)
 
 
+@pytest.mark.parametrize("n,p", CASES)
+def test_piecewise_form_matches_scipy(n, p):
+    """The Taylor (piecewise-polynomial) form, every derivative 0..p, inside and at the knots."""
+    rng = np.random.default_rng(n * 10 + p + 1)
+    c = rng.normal(size=n)
+    knots = _bspline.clamped_knots(n, p)
+    reference = scipy.interpolate.BSpline(knots, c, p)
+    x = np.concatenate([np.linspace(0, 1, 201), rng.uniform(size=100), knots])
+    taylor = jnp.asarray(_bspline.taylor_matrix(n, p) @ c)
+    for d in range(p + 1):
+        expected = reference(x, nu=d)
+        scale = np.max(np.abs(expected))
+        got = np.asarray(jax.jit(lambda x, d=d: _bspline.evaluate_piecewise(taylor, x, d))(x))
+        # At an interior knot the p-th derivative jumps; both sides take the right limit.
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-10 * scale)
+
+
+def test_piecewise_motion_equals_the_motion_in_time():
+    space = jboom.SplineSpace(n_control=17, degree=5)
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(20.0), np.deg2rad(75.0), 2.5)
+    motion = space.motion(np.random.default_rng(3).normal(size=space.n_free), manoeuvre)
+    piecewise = motion.piecewise()
+    t = np.linspace(0.0, 2.5, 157)
+    for d in range(4):
+        expected = np.asarray(motion(t, d))
+        np.testing.assert_allclose(
+            np.asarray(piecewise(t, d)), expected, rtol=0, atol=1e-11 * np.max(np.abs(expected))
+        )
+
+
 def test_knots_are_clamped_and_uniform():
     knots = _bspline.clamped_knots(10, 3)
     np.testing.assert_array_equal(knots[:4], 0)

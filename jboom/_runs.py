@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -73,30 +75,46 @@ def _measures(params, motion, simulation):
     return rms, jnp.sqrt(mean_square_torque_rate(params, motion)), residual
 
 
+def _simulate_and_measure(params, motion, config: OptimizeConfig, settings: SimulationSettings):
+    simulation = simulate(
+        params, motion, frame_start=config.frame_start, n_save=config.n_save, settings=settings
+    )
+    return simulation, _measures(params, motion, simulation)
+
+
+def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
+    """Run the simulation and the measures once on the starting motion (same shapes as the
+    optimum), only to get them compiled. Started in a thread while the optimiser compiles:
+    XLA releases the GIL while it compiles, so a cold run compiles both programs on two cores
+    at once. Whatever goes wrong here is repeated, and reported, by the real call."""
+    start = space.motion(
+        space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)),
+        manoeuvre,
+    )
+    jax.block_until_ready(_simulate_and_measure(params, start, config, settings))
+
+
 def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
     params = config.parameters()
     criterion = config.criterion()
-    result = optimise_motion(
-        params, config.manoeuvre(), config.space(), criterion, config.minimise_settings()
-    )
+    manoeuvre, space = config.manoeuvre(), config.space()
+    settings = SimulationSettings()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        ahead = pool.submit(_compile_ahead, params, manoeuvre, space, config, settings)
+        result = optimise_motion(params, manoeuvre, space, criterion, config.minimise_settings())
+        jax.block_until_ready(result)
+        ahead.exception()  # wait; a failure there shows again below, with a clear error
     if int(result.status) != Status.CONVERGED:
         raise OptimisationError(
             f"the optimiser did not converge in {config.max_iterations} iterations (status "
             f"{Status(int(result.status)).name}, Newton decrement {float(result.decrement):.3g}"
             f" > gtol {config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
         )
-    settings = SimulationSettings()
-    simulation = simulate(
-        params,
-        result.motion,
-        frame_start=config.frame_start,
-        n_save=config.n_save,
-        settings=settings,
-    )
+    simulation, measures = _simulate_and_measure(params, result.motion, config, settings)
     check_simulation(simulation, settings)
     check_geometry(params, simulation.psi, simulation.t)
-    rms_torque, rms_torque_rate, residual = _measures(params, result.motion, simulation)
+    rms_torque, rms_torque_rate, residual = measures
     sim = simulation
     summary = {
         "rms_torque": float(rms_torque),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 from pathlib import Path
 
 import click
@@ -72,6 +73,12 @@ def _configure_jax() -> None:
         jax.config.update("jax_compilation_cache_dir", cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+def _import_pyplot() -> None:
+    from ._plotting import pyplot
+
+    pyplot()
 
 
 def _parse_weights(values) -> dict:
@@ -177,6 +184,8 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         from ._provenance import provenance
         from ._runs import run_optimize
 
+        if not no_plots:  # import matplotlib while XLA compiles (it releases the GIL)
+            threading.Thread(target=_import_pyplot, daemon=True).start()
         run = run_optimize(config)
         arrays = run.arrays()
         files = {

@@ -52,7 +52,7 @@ _MODEL_OPTIONS = (
 )
 
 
-def _configure_jax() -> None:
+def _configure_jax(quick_compile: bool = False) -> None:
     """Configure JAX for the command line, before jboom's modules import it.
 
     - float64 everywhere (the library itself never changes JAX's global configuration);
@@ -62,9 +62,18 @@ def _configure_jax() -> None:
       checks are host callbacks unless `EQX_ON_ERROR=nan`: the CLI sets that (unless the
       environment already chooses), which turns a failed internal check into NaNs, and every
       result is checked for finiteness and solver success before it is written.
+    - `quick_compile` (`jboom optimize`): XLA's CPU backend at optimisation level 0 (unless
+      `XLA_FLAGS` already sets one, or JAX was imported before this call, e.g. by a test).
+      Such a command runs each of its programs once, in milliseconds, after seconds of
+      compilation: level 0 compiles the optimiser about 40 % faster and makes its run about
+      1.5x slower (0.4 to 0.6 ms); results agree with the default level to round-off (7e-16
+      relative in the RMS torque). `jboom sweep`, whose programs run long, keeps the default.
     """
     if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):
         os.environ.setdefault("EQX_ON_ERROR", "nan")
+    flags = os.environ.get("XLA_FLAGS", "")
+    if quick_compile and "jax" not in sys.modules and "optimization_level" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_optimization_level=0".strip()
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -178,7 +187,8 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         for name, value in options.items():
             if name not in values or ctx.get_parameter_source(name) != ParameterSource.DEFAULT:
                 values[name] = value
-        _configure_jax()  # before any JAX array exists: the configuration's checks build some
+        # Before any JAX array exists: the configuration's checks build some
+        _configure_jax(quick_compile=True)
         config = OptimizeConfig.from_mapping(values)
         from ._io import json_bytes, npz_bytes, write_directory
         from ._provenance import provenance

@@ -137,10 +137,13 @@ def frame_natural_frequency(params: BoomParameters, mode: str = "boom"):
     return jnp.sqrt(params.frame_spring_stiffness / inertia)
 
 
-def check_geometry(params: BoomParameters, psi, t=None, *, margin: float = 1e-6) -> None:
+def check_geometry(
+    params: BoomParameters, psi, t=None, *, margin: float = 1e-6, lengths=None
+) -> None:
     """Raise `GeometryError` if eq. (3) is singular along `psi` (concrete values): where
     $\\sin\\psi \\le$ `margin` (the cylinder's lever vanishes or reverses) or the cylinder length
-    $\\le$ `margin` (the mounts coincide). Names the worst angle and, if `t` is given, its time."""
+    $\\le$ `margin` (the mounts coincide). Names the worst angle and, if `t` is given, its time.
+    `lengths`: the cylinder lengths along `psi` if already computed (else from `psi`)."""
     psi = np.asarray(psi, dtype=float).reshape(-1)
     times = None if t is None else np.asarray(t, dtype=float).reshape(-1)
     i = int(np.argmin(np.sin(psi)))
@@ -151,7 +154,7 @@ def check_geometry(params: BoomParameters, psi, t=None, *, margin: float = 1e-6)
             f"{at}, where sin(psi) <= {margin}. The cylinder cannot drive the boom there; keep "
             "the boom between 0 and 180 deg above the frame, or change the motion."
         )
-    lengths = np.asarray(cylinder_length(params, psi))
+    lengths = np.asarray(cylinder_length(params, psi) if lengths is None else lengths)
     j = int(np.argmin(lengths))
     if lengths[j] <= margin:
         raise GeometryError(

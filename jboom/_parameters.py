@@ -115,9 +115,22 @@ class BoomParameters(eqx.Module):
         )
         require("frame_rest_angle [phi0 (rad)]", self.frame_rest_angle)
         require("frame_gravity_arm (m)", self.frame_gravity_arm, non_negative=True)
-        k = concrete_or_none(self.frame_spring_stiffness)
-        w = concrete_or_none(self.frame_mass * self.gravity * self.frame_gravity_arm)
-        if k is not None and w is not None and not np.all(k > w):
+        # In NumPy on the concrete values (eager JAX would compile each small operation).
+        values = [
+            concrete_or_none(x)
+            for x in (
+                self.stiffness,
+                self.frame_length,
+                self.frame_mass,
+                self.gravity,
+                self.frame_gravity_arm,
+            )
+        ]
+        k = w = None
+        if all(v is not None for v in values):
+            c, l2, m2, g, arm = values
+            k, w = c * l2**2, m2 * g * arm
+        if k is not None and not np.all(k > w):
             raise ParameterError(
                 f"stiffness c={concrete_or_none(self.stiffness)!r} N/m is too soft: the frame's "
                 f"angular spring c l2^2 = {k!r} N m/rad must exceed its gravity moment "

@@ -17,6 +17,7 @@ from ._errors import OptimisationError
 from ._minimise import Status
 from ._optimise import OptimisationResult, optimise_motion
 from ._simulation import Simulation, SimulationSettings, check_simulation, simulate
+from ._trajectory import BoomMotion
 
 __all__ = ["OptimizeRun", "run_optimize"]
 
@@ -83,14 +84,13 @@ def _simulate_and_measure(params, motion, config: OptimizeConfig, settings: Simu
 
 
 def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
-    """Run the simulation and the measures once on the starting motion (same shapes as the
-    optimum), only to get them compiled. Started in a thread while the optimiser compiles:
-    XLA releases the GIL while it compiles, so a cold run compiles both programs on two cores
-    at once. Whatever goes wrong here is repeated, and reported, by the real call."""
-    start = space.motion(
-        space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)),
-        manoeuvre,
-    )
+    """Run the simulation and the measures once on a stand-in motion of the optimum's shape
+    (a linear ramp of control points, built in NumPy: no eager JAX operations to compile),
+    only to get them compiled. Started in a thread while the optimiser compiles: XLA releases
+    the GIL while it compiles, so a cold run compiles both programs on two cores at once.
+    Whatever goes wrong here is repeated, and reported, by the real call."""
+    ramp = np.linspace(float(manoeuvre.alpha_start), float(manoeuvre.alpha_end), space.n_control)
+    start = BoomMotion(jnp.asarray(ramp), manoeuvre.duration, space.degree)
     jax.block_until_ready(_simulate_and_measure(params, start, config, settings))
 
 
@@ -112,8 +112,10 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
             f" > gtol {config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
         )
     simulation, measures = _simulate_and_measure(params, result.motion, config, settings)
+    # NumPy from here on (eager JAX would compile every small operation: seconds when cold).
+    simulation, measures = jax.tree.map(np.asarray, (simulation, measures))
     check_simulation(simulation, settings)
-    check_geometry(params, simulation.psi, simulation.t)
+    check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
     rms_torque, rms_torque_rate, residual = measures
     sim = simulation
     summary = {

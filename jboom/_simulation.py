@@ -137,6 +137,7 @@ def fixed_steps_for(params: BoomParameters, duration, steps_per_period: int = 20
     paper's case, T = 1 s and 3 s), and a loss that is a smooth function of the motion, which
     the optimiser needs (an adaptive step controller makes the loss piecewise smooth at the
     level of its tolerance)."""
+    params = jax.tree.map(np.asarray, params)  # NumPy: no eager JAX operations to compile
     omega = float(np.max(np.sqrt(params.frame_spring_stiffness / params.frame_inertia)))
     periods = float(np.max(duration)) * omega / (2 * np.pi)
     return max(50, int(np.ceil(steps_per_period * periods)))

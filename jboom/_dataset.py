@@ -20,7 +20,7 @@ _DEG = float(np.rad2deg(1.0))
 
 #: field of `PointResult` -> (variable name, scale to the stored unit, unit, description)
 VARIABLES = {
-    "criterion": ("criterion", 1.0, "N m", "optimal criterion (RMS drive torque, eq. 5)"),
+    "criterion": ("criterion", 1.0, "N m", "optimal criterion (attribute criterion_name)"),
     "peak_torque": ("peak_torque", 1.0, "N m", "max |M| of the optimum"),
     "peak_rod_force": ("peak_rod_force", 1.0, "N", "max |F1| (eq. 3)"),
     "rms_rod_force": ("rms_rod_force", 1.0, "N", "RMS of F1 over the motion"),
@@ -99,7 +99,7 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
         "config": json.dumps(config.to_dict()),
         "config_hash": config.hash,
         "provenance": json.dumps(provenance),
-        "criterion_name": "rms_torque",
+        "criterion_name": config.criterion_name,
         "mode": "boom",
         "frame_start": config.base().frame_start,
         "frame_integration": (

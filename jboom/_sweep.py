@@ -26,6 +26,25 @@ The vmapped loop still runs until its longest lane is done, so the sweep runner 
 by $N$ before cutting them into chunks: lanes of one chunk need similar step counts. At the
 default $n_p = 16$ the frame angle agrees with the adaptive rtol $10^{-10}$ solve to about
 $10^{-8}$ of its amplitude (see `docs/sweeps.md` for the measurement).
+
+A frame-dependent criterion (e.g. `WeightedCriterion` with a `residual` term) simulates the
+frame inside the loss with its own `SimulationSettings`; its `fixed_steps` is static, so one
+compiled batch shares one step count in the loss (the sweep runner sizes it for the stiffest
+point of the grid), and each lane equals the same problem solved alone with that setting.
+
+**Sharding.** The batch is placed on the devices with a `NamedSharding` over its leading axis
+and the vmapped program is compiled once under `jax.jit`; XLA's SPMD partitioner gives each
+device its slice of the lanes (its own arrays of length $B/n$) and adds one all-reduce of a
+boolean per iteration of every batched loop (the loop runs while any lane of the batch runs, so
+the devices step together: a device whose lanes are done idles until the batch is). Lanes never
+exchange data, so a lane's result does not depend on the device count. `jax.shard_map` (one
+independent loop per device) is not used: under it, the reverse pass of diffrax's
+`RecursiveCheckpointAdjoint` (the gradient of any simulated criterion term) fails with
+"Closure-converted function called with different dynamic arguments", because equinox's
+`filter_closure_convert` compares the loop state's avals including their sharding, and the
+loop counters, concrete constants in the forward pass, come back in the backward pass as
+tracers that carry the manual mesh (diffrax issue 765; equinox pull request 1261 proposes to
+ignore that metadata).
 """
 
 from __future__ import annotations
@@ -338,19 +357,18 @@ def _take(tree, index):
 
 
 @eqx.filter_jit
-def _solve_sharded(batch, space, settings, frame, mesh):
-    dynamic, static = eqx.partition(batch, eqx.is_array)
+def _solve_sharded(batch, space, settings, frame, sharding):
+    def constrain(tree):
+        return jax.tree.map(
+            lambda x: jax.lax.with_sharding_constraint(x, sharding) if eqx.is_array(x) else x,
+            tree,
+        )
 
-    def local(dynamic):
-        params, manoeuvre, criterion = eqx.combine(dynamic, static)
-        return jax.vmap(
-            lambda p, m, c: solve_point(p, m, c, space, settings, frame),
-        )(params, manoeuvre, criterion)
-
-    spec = PartitionSpec("points")
-    return jax.shard_map(local, mesh=mesh, in_specs=(spec,), out_specs=spec, check_vma=False)(
-        dynamic
+    params, manoeuvre, criterion = constrain(batch)
+    result = jax.vmap(lambda p, m, c: solve_point(p, m, c, space, settings, frame))(
+        params, manoeuvre, criterion
     )
+    return constrain(result)
 
 
 def solve_batch(
@@ -365,29 +383,39 @@ def solve_batch(
     """Optimise and simulate a batch of problems in one compiled call.
 
     **Arguments:**
-    - `params`, `manoeuvre`, `criterion`: a batch (every array leaf with the same leading axis
-      $B$; `broadcast_batch` makes one).
+    - `params`, `manoeuvre`: a batch (every array leaf with the same leading axis $B$;
+      `broadcast_batch` makes one).
+    - `criterion`: a criterion whose array leaves are all scalars (shared by every lane; it
+      is broadcast here) or all carry the axis $B$ (e.g. a weight per lane).
     - `space`, `settings`, `frame`: shared static settings.
     - `devices`: the devices to shard the batch over (default: all of `jax.devices()`). The
-      batch is padded to a multiple of their number (repeating its last lane) and split along
-      its axis with `jax.shard_map`: each device runs its own vmapped optimisation loops.
+      batch is padded to a multiple of their number (repeating its last lane), placed with a
+      `NamedSharding` that splits its axis over them, and the vmapped program is partitioned
+      by XLA's SPMD partitioner (see "Sharding" in the module's docstring). With several
+      processes (`jax.distributed.initialize`), every process calls this with the same batch
+      and `jax.devices()` spans them all; each computes its devices' lanes and every process
+      receives the whole result (NumPy arrays, gathered over the processes).
 
     **Returns:** a `PointResult` whose leaves have the leading axis $B$. Lane $i$ equals
     `solve_point` on lane $i$ alone; nothing is raised for a failed lane (read `status`,
     `frame_ok`, `geometry_ok`).
     """
+    size = batch_size(params, manoeuvre)
+    if all(jnp.ndim(x) == 0 for x in jax.tree.leaves(criterion) if eqx.is_array(x)):
+        criterion = broadcast_batch(criterion, size)
+    batch_size(params, manoeuvre, criterion)
     batch = (params, manoeuvre, criterion)
-    size = batch_size(params, manoeuvre, criterion) if jax.tree.leaves(criterion) else None
-    if size is None:
-        size = batch_size(params, manoeuvre)
-        batch = (params, manoeuvre, broadcast_batch(criterion, size))
     devices = list(jax.devices() if devices is None else devices)
     padded = -(-size // len(devices)) * len(devices)
     if padded != size:
         index = np.minimum(np.arange(padded), size - 1)
         batch = _take(batch, index)
-    mesh = Mesh(np.asarray(devices), ("points",))
-    sharding = NamedSharding(mesh, PartitionSpec("points"))
+    sharding = NamedSharding(Mesh(np.asarray(devices), ("points",)), PartitionSpec("points"))
     batch = jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, batch)
-    result = _solve_sharded(batch, space, settings, frame, mesh)
+    result = _solve_sharded(batch, space, settings, frame, sharding)
+    if not all(x.is_fully_addressable for x in jax.tree.leaves(result)):
+        # several processes (jax.distributed): every process gets the whole result
+        from jax.experimental import multihost_utils
+
+        result = multihost_utils.process_allgather(result, tiled=True)
     return _take(result, slice(0, size)) if padded != size else result

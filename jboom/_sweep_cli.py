@@ -68,6 +68,15 @@ def _value(name: str, text: str):
     help="Frame start: phi(0) = phi0 (the paper) or static equilibrium [default: zero].",
 )
 @click.option(
+    "--weight",
+    "weights",
+    multiple=True,
+    metavar="TERM=W",
+    help="Weight of a criterion term (repeatable), as for `jboom optimize`: torque (default "
+    "1), torque_rate, deflection, residual, peak_rod_force, rms_rod_force.",
+)
+@click.option("--rate-weight", type=float, help="delta (s) in the torque term [default: 0].")
+@click.option(
     "--config",
     "config_file",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -82,17 +91,21 @@ def _value(name: str, text: str):
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
-def sweep(config_file, out, as_json, no_progress, **options):
+def sweep(config_file, out, as_json, no_progress, weights, **options):
     """Optimise and simulate every point of a parameter grid (batched, chunked, resumable).
 
     Example: jboom sweep --stiffness 1e5:1e7:64:log --duration 1,3 --out results/stiffness
     """
-    from .cli import _configure_jax, _fail
+    from .cli import _configure_jax, _fail, _parse_weights
 
     try:
         from ._config import load_config_file
 
         values = load_config_file(config_file) if config_file else {}
+        if weights:
+            given = values.get("weights", {})  # a bad type is reported by the config's check
+            given = {**given, **_parse_weights(weights)} if isinstance(given, dict) else given
+            values["weights"] = given
         for name, value in options.items():
             if value is not None:
                 values[name] = _value(name, value) if isinstance(value, str) else value

@@ -54,7 +54,15 @@ SWEEPABLE = {
     "frame_mount": ("m", "positive"),
 }
 #: Settings shared by every point of a sweep (static: one compiled program).
-FIXED_ONLY = ("n_control", "degree", "frame_start", "max_iterations", "gtol")
+FIXED_ONLY = (
+    "n_control",
+    "degree",
+    "frame_start",
+    "max_iterations",
+    "gtol",
+    "weights",
+    "rate_weight",
+)
 #: Settings of the runner itself, with defaults.
 RUNNER_DEFAULTS = {"chunk_size": 64, "steps_per_period": 16, "min_steps": 64, "n_save": 0}
 _DEGREES = ("alpha_start", "alpha_end", "frame_rest_angle")
@@ -197,6 +205,38 @@ class SweepConfig:
     def minimise_settings(self):
         return self.base().minimise_settings()
 
+    @property
+    def criterion_name(self) -> str:
+        """`"rms_torque"` (eq. 5), or the weighted criterion's terms, e.g.
+        `"weighted: torque=1, residual=10"` (with `rate_weight` if not 0)."""
+        base = self.base()
+        if not base.weights and base.rate_weight == 0:
+            return "rms_torque"
+        weights = {"torque": 1.0, **base.weights}
+        text = "weighted: " + ", ".join(f"{k}={float(w):g}" for k, w in weights.items())
+        return text + (f"; rate_weight={base.rate_weight:g} s" if base.rate_weight else "")
+
+    def criterion(self, steps_per_period: int = 20):
+        """The criterion of every point: `RMSTorque()` without `weights` and `rate_weight`,
+        else the `WeightedCriterion` of `jboom optimize` whose simulated terms use equal
+        steps, `steps_per_period` per frame period, sized for the stiffest point and the
+        longest duration of the grid (`jboom.fixed_steps_for`): one static setting, so one
+        compiled program for every chunk."""
+        from ._criteria import RMSTorque, WeightedCriterion
+        from ._simulation import SimulationSettings, fixed_steps_for
+
+        base = self.base()
+        if self.criterion_name == "rms_torque":
+            return RMSTorque()
+        params, manoeuvre = self.batch()
+        steps = fixed_steps_for(params, np.asarray(manoeuvre.duration), steps_per_period)
+        return WeightedCriterion(
+            {"torque": 1.0, **base.weights},
+            base.rate_weight,
+            frame_start=base.frame_start,
+            simulation=SimulationSettings(fixed_steps=steps),
+        )
+
     def space(self):
         return self.base().space()
 
@@ -303,12 +343,11 @@ def run_sweep(
 ) -> dict:
     """Run (or resume) the sweep `config` into the folder `out`; returns the summary.
 
-    `criterion` defaults to `RMSTorque()`; any criterion pytree works (its array leaves are
-    shared by every point).
+    `criterion` defaults to `config.criterion()`; any criterion pytree works (its array leaves
+    are shared by every point).
     """
     from tqdm import tqdm
 
-    from ._criteria import RMSTorque
     from ._dataset import build_dataset, write_netcdf
     from ._io import json_bytes
     from ._provenance import provenance
@@ -316,7 +355,7 @@ def run_sweep(
 
     out = Path(out)
     resumed = prepare_folder(out, config)
-    criterion = RMSTorque() if criterion is None else criterion
+    criterion = config.criterion() if criterion is None else criterion
     params, manoeuvre = config.batch()
     steps = np.asarray(
         frame_steps(

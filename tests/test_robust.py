@@ -14,8 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-from scipy.interpolate import BSpline
+from scipy_frame import reference as _reference
 
 import jboom
 from jboom._robust import with_stiffness
@@ -84,53 +83,6 @@ def test_robust_gradient_matches_finite_differences(aggregate):
         v = rng.normal(size=free.size)
         fd = (float(loss(free + h * v)) - float(loss(free - h * v))) / (2 * h)
         assert gradient @ v == pytest.approx(fd, rel=1e-6, abs=1e-9 * np.linalg.norm(gradient))
-
-
-# --- scipy reference for the open-loop response (paper values written out) -----------------------
-J, S, W, J2, A1, A2 = 16000.0, 41202.0, 100.0 * 9.81 * 2.0, 100.0 * 4.0 / 3, 0.5, 1.0
-
-
-def _reference(motion, c, frame_start, n_grid):
-    k = 4.0 * c
-
-    def phi_eq(alpha):
-        phi = (-S * np.cos(alpha) - W) / k
-        for _ in range(30):
-            phi = phi - (-S * np.cos(alpha) - W * np.cos(phi) - k * phi) / (W * np.sin(phi) - k)
-        return phi
-
-    coefficients, T = np.asarray(motion.coefficients), float(motion.duration)
-    p, n = motion.degree, coefficients.size
-    knots = np.r_[np.zeros(p + 1), np.arange(1, n - p) / (n - p), np.ones(p + 1)]
-    spline = BSpline(knots, coefficients, p)
-    d2 = spline.derivative(2)
-
-    def torque(t):
-        return J * d2(t / T) / T**2 + S * np.cos(spline(t / T))
-
-    def rhs(t, y):
-        return [y[1], (-torque(t) - W * np.cos(y[0]) - k * y[0]) / J2]
-
-    y0 = [phi_eq(A0) if frame_start == "equilibrium" else 0.0, 0.0]
-    sol = solve_ivp(rhs, (0, T), y0, method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
-    t = np.linspace(0, T, n_grid)
-    phi = sol.sol(t)[0]
-    psi = spline(t / T) - phi
-    force = torque(t) * np.sqrt(A1**2 + A2**2 - 2 * A1 * A2 * np.cos(psi)) / (A1 * A2 * np.sin(psi))
-    x, w = np.polynomial.legendre.leggauss(10)
-    edges = np.linspace(0, T, 1601)
-    tq = (0.5 * (edges[1:] + edges[:-1])[:, None] + 0.5 * np.diff(edges)[:, None] * x).ravel()
-    wq = (0.5 * np.diff(edges)[:, None] * w).ravel() / T
-    phi_q = sol.sol(tq)[0]
-    phi_t, phi_dot_t = sol.y[:, -1]
-    return {
-        "rms_torque": math.sqrt(np.sum(wq * torque(tq) ** 2)),
-        "deflection_rms": math.sqrt(np.sum(wq * (phi_q - phi_eq(spline(tq / T))) ** 2)),
-        "deflection_max": np.max(np.abs(phi - phi_eq(spline(t / T)))),
-        "residual_amplitude": math.hypot(phi_t - phi_eq(AT), phi_dot_t / math.sqrt(k / J2)),
-        "peak_rod_force": np.max(np.abs(force)),
-        "phi_min": np.min(phi),
-    }
 
 
 @pytest.mark.parametrize(

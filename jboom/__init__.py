@@ -48,12 +48,15 @@ _EXPORTS = {
     "OptimisationError": "_errors",
     "ParameterError": "_errors",
     "SimulationError": "_errors",
+    "ConstraintViolation": "_constraints",
+    "MotionConstraints": "_constraints",
     "MinimiseResult": "_minimise",
     "MinimiseSettings": "_minimise",
     "Status": "_minimise",
     "minimise": "_minimise",
     "OptimisationResult": "_optimise",
     "optimise_motion": "_optimise",
+    "solve_constrained_motion": "_optimise",
     "solve_motion": "_optimise",
     "BoomParameters": "_parameters",
     "OpenLoopResponse": "_robust",
@@ -111,6 +114,8 @@ if TYPE_CHECKING:
     from ._baselines import input_shaped_motion as input_shaped_motion
     from ._baselines import motion_measures as motion_measures
     from ._baselines import quintic_motion as quintic_motion
+    from ._constraints import ConstraintViolation as ConstraintViolation
+    from ._constraints import MotionConstraints as MotionConstraints
     from ._criteria import TERMS as TERMS
     from ._criteria import RMSTorque as RMSTorque
     from ._criteria import TorqueRate as TorqueRate
@@ -147,6 +152,7 @@ if TYPE_CHECKING:
     from ._minimise import minimise as minimise
     from ._optimise import OptimisationResult as OptimisationResult
     from ._optimise import optimise_motion as optimise_motion
+    from ._optimise import solve_constrained_motion as solve_constrained_motion
     from ._optimise import solve_motion as solve_motion
     from ._parameters import BoomParameters as BoomParameters
     from ._robust import OpenLoopResponse as OpenLoopResponse

@@ -5,6 +5,13 @@ torque), with the end conditions (eq. 9) exact by construction.
 (`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimiser
 diverged. The numerical methods (modified Newton, preconditioned L-BFGS) are in
 `jboom._minimise`.
+
+**Constraints** (`constraints=jboom.MotionConstraints(...)`, `jboom._constraints`): the
+criterion's loss is minimised subject to the scaled constraints by the augmented Lagrangian of
+`jboom._constrained`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
+simulation-free part plus the penalty's Gauss-Newton term. The result reports the remaining
+violation; `optimise_motion` raises `OptimisationError` rather than return a motion that
+violates its constraints beyond the tolerance.
 """
 
 from __future__ import annotations
@@ -17,13 +24,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._constrained import augmented_lagrangian
+from ._constraints import (
+    ConstraintViolation,
+    MotionConstraints,
+    check_frame_start,
+    frame_on_grid,
+    residual_constraint,
+)
 from ._criteria import RMSTorque
-from ._errors import OptimisationError
+from ._errors import OptimisationError, ParameterError
 from ._minimise import MinimiseSettings, Status, minimise
 from ._parameters import BoomParameters
+from ._simulation import SimulationSettings, fixed_steps_for
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 
-__all__ = ["OptimisationResult", "optimise_motion", "solve_motion"]
+__all__ = ["OptimisationResult", "optimise_motion", "solve_constrained_motion", "solve_motion"]
 
 
 class OptimisationResult(eqx.Module):
@@ -36,6 +52,16 @@ class OptimisationResult(eqx.Module):
       convergence measure, see `jboom.minimise`).
     - `history`: the criterion after each iteration (NaN past `iterations`).
     - `decrement_history`: the Newton decrement after each iteration.
+    - `violation`: for a constrained solve, a `jboom.ConstraintViolation` (the remaining
+      violation of each constraint); `None` without constraints.
+    - `outer_iterations`, `multipliers`: for a constrained solve, the augmented Lagrangian's
+      outer iterations and final multipliers (of the scaled constraints); else `None`.
+
+    For a constrained solve `iterations` counts all inner L-BFGS iterations, `decrement` is
+    NaN (the augmented Lagrangian's measure is the violation), and `history` holds only the
+    final criterion.
+    `converged` then means: the last inner solve converged and the scaled violation is within
+    the solver's `ctol`.
     """
 
     motion: BoomMotion
@@ -45,6 +71,9 @@ class OptimisationResult(eqx.Module):
     decrement: jax.Array
     history: jax.Array
     decrement_history: jax.Array
+    violation: ConstraintViolation | None = None
+    outer_iterations: jax.Array | None = None
+    multipliers: jax.Array | None = None
 
     @property
     def converged(self):
@@ -58,8 +87,15 @@ def solve_motion(
     criterion=RMSTorque(),
     settings: MinimiseSettings = MinimiseSettings(),
     initial_free=None,
+    constraints: MotionConstraints | None = None,
+    frame_start: str = "zero",
 ) -> OptimisationResult:
     """The pure optimisation (no checks, no exceptions): `jit`-, `vmap`- and `grad`-friendly.
+
+    With `constraints` (a `MotionConstraints` with at least one constraint set) the problem is
+    solved by the augmented Lagrangian (see `solve_constrained_motion`; `settings` is then
+    unused: the constraints' `solver` holds the settings); `frame_start` is the frame's start
+    (`"zero"` or `"equilibrium"`) in the constraints' simulation.
 
     Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
     points (for a monotone `space`, the increment parameters $z$: see `SplineSpace.free_part`).
@@ -83,6 +119,10 @@ def solve_motion(
     theorem, $\\partial x^*/\\partial\\theta = -H^{-1} \\partial_\\theta \\nabla_x f$, and the
     criterion's derivative reduces to the envelope theorem's $\\partial_\\theta f(x^*, \\theta)$.
     """
+    if constraints is not None and constraints.any:
+        return solve_constrained_motion(
+            params, manoeuvre, space, criterion, constraints, frame_start, initial_free
+        )
     if initial_free is None:
         initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
         initial_free = space.free_part(initial)
@@ -130,6 +170,95 @@ def solve_motion(
     )
 
 
+def _preconditioner_loss(criterion):
+    if getattr(criterion, "needs_simulation", False):
+        return criterion.preconditioner_loss
+    return criterion.loss
+
+
+def solve_constrained_motion(
+    params: BoomParameters,
+    manoeuvre: Manoeuvre,
+    space: SplineSpace,
+    criterion,
+    constraints: MotionConstraints,
+    frame_start: str = "zero",
+    initial_free=None,
+) -> OptimisationResult:
+    """The pure constrained optimisation (no checks, no exceptions; `jit`/`vmap`-friendly):
+    minimise `criterion.loss` over the free control points subject to `constraints`, by
+    `jboom._constrained.augmented_lagrangian` with the constraints' `solver` settings.
+
+    Inner solves: L-BFGS preconditioned by the Hessian (at each inner start) of the
+    criterion's simulation-free part (`criterion.loss`, or `criterion.preconditioner_loss`
+    for a criterion with simulated terms) plus $\\mu\\,C^\\top C$, $C$ the Jacobian of the
+    scaled constraints. The frame simulation of the zero-residual constraint uses
+    `constraints.simulation` (adaptive `SimulationSettings()` if `None`).
+
+    The optimal motion carries no implicit derivative (differentiate the reported value by
+    the envelope theorem instead: $\\partial_\\theta(f + \\lambda^\\top c)$ at the optimum).
+    """
+    simulation = constraints.simulation or SimulationSettings()
+    if initial_free is None:
+        initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
+        initial_free = space.free_part(initial)
+    params, manoeuvre, x0 = jax.lax.stop_gradient((params, manoeuvre, jnp.asarray(initial_free)))
+    duration = manoeuvre.duration
+    precondition = _preconditioner_loss(criterion)
+
+    def motion_of(free):
+        return space.motion(free, manoeuvre)
+
+    def loss(free):
+        return criterion.loss(params, motion_of(free)) + space.scale_penalty(free)
+
+    def hessian(free):
+        def cheap(y):
+            return precondition(params, motion_of(y)) + space.scale_penalty(y)
+
+        return jax.hessian(cheap)(free)
+
+    def measures(free):
+        """The scaled equality constraints, and whether the simulation succeeded."""
+        if not constraints.zero_residual:
+            return jnp.zeros((0,), x0.dtype), jnp.asarray(True)
+        motion = motion_of(free)
+        phi, phi_dot, ok = frame_on_grid(
+            params, motion, jnp.reshape(duration, (1,)), frame_start, simulation
+        )
+        c = residual_constraint(params, motion(duration), phi[-1], phi_dot[-1])
+        return c, ok
+
+    def equality(free):
+        c, ok = measures(free)
+        # A failed simulation makes the constraint NaN: the solver reports DIVERGED.
+        return c + jnp.where(ok, 0.0, jnp.nan)
+
+    out = augmented_lagrangian(loss, equality, x0, constraints.solver, hessian)
+    c = equality(out.x)
+    d = params.static_moment / params.frame_spring_stiffness
+    relative = jnp.linalg.norm(c) if constraints.zero_residual else jnp.zeros((), x0.dtype)
+    violation = ConstraintViolation(
+        residual_amplitude=relative * d,
+        residual_relative=relative,
+        scaled=out.violation,
+    )
+    value = criterion.loss(params, motion_of(out.x))
+    criterion_value = criterion.from_loss(params, value)
+    return OptimisationResult(
+        motion=motion_of(out.x),
+        criterion=criterion_value,
+        status=out.status,
+        iterations=out.inner_iterations,
+        decrement=jnp.full((), jnp.nan, x0.dtype),
+        history=jnp.reshape(criterion_value, (1,)),
+        decrement_history=jnp.full((1,), jnp.nan, x0.dtype),
+        violation=violation,
+        outer_iterations=out.outer_iterations,
+        multipliers=out.multipliers,
+    )
+
+
 _solve_motion_jit = eqx.filter_jit(solve_motion)
 
 
@@ -140,8 +269,12 @@ def optimise_motion(
     criterion=None,
     settings: MinimiseSettings | None = None,
     initial_free=None,
+    *,
+    constraints: MotionConstraints | None = None,
+    frame_start: str | None = None,
 ) -> OptimisationResult:
-    """Optimise the boom's motion for `criterion` (default: RMS torque, eq. 5).
+    """Optimise the boom's motion for `criterion` (default: RMS torque, eq. 5), optionally
+    subject to `constraints`.
 
     **Arguments:**
     - `params`: a `BoomParameters` (default: the paper's values).
@@ -150,23 +283,55 @@ def optimise_motion(
     - `criterion`: default `RMSTorque()`.
     - `settings`: a `MinimiseSettings` (iteration cap, tolerance).
     - `initial_free`: optional starting free control points.
+    - `constraints`: a `jboom.MotionConstraints` (e.g. `MotionConstraints(zero_residual=True)`
+      for the frame at rest in equilibrium at $T$), or `None`.
+    - `frame_start`: the frame's start in the constraints' simulation, `"zero"` (the paper's
+      $\\varphi(0) = \\varphi_0$) or `"equilibrium"`. Default: the criterion's own
+      `frame_start` if it has one, else `"zero"`; a value that contradicts the criterion's is
+      a `ParameterError`.
 
     **Returns:** an `OptimisationResult`. Raises `OptimisationError` if the optimiser diverged
-    (non-finite criterion). A run that hits the iteration cap is returned with
-    `converged == False`.
+    (non-finite criterion). Without constraints, a run that hits the iteration cap is
+    returned with `converged == False`. With constraints, a run that does not converge (the
+    violation above the solver's `ctol`, or the last inner solve unconverged) raises
+    `OptimisationError` naming the remaining violation: a violating motion is never returned
+    as if it were feasible.
     """
     params = BoomParameters() if params is None else params
     manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
     space = SplineSpace() if space is None else space
     criterion = RMSTorque() if criterion is None else criterion
     settings = MinimiseSettings() if settings is None else settings
+    own_start = getattr(criterion, "frame_start", None)
+    if frame_start is None:
+        frame_start = own_start or "zero"
+    check_frame_start(frame_start)
+    if own_start is not None and own_start != frame_start:
+        raise ParameterError(
+            f"frame_start={frame_start!r} contradicts the criterion's frame_start="
+            f"{own_start!r}; give the same start to both (or leave frame_start out)."
+        )
+    if constraints is not None and not isinstance(constraints, MotionConstraints):
+        raise ParameterError(
+            f"constraints must be a jboom.MotionConstraints or None, got {constraints!r}."
+        )
+    if constraints is not None and constraints.any and constraints.simulation is None:
+        # Steps aligned with the knots (a whole number per knot interval): the torque's
+        # higher derivatives jump there, which costs a step that straddles a knot its order.
+        steps = fixed_steps_for(params, manoeuvre.duration, steps_per_period=40)
+        steps = space.n_intervals * -(-steps // space.n_intervals)
+        constraints = dataclasses.replace(
+            constraints, simulation=SimulationSettings(fixed_steps=steps)
+        )
     if not jax.config.jax_enable_x64:
         warnings.warn(
             "jboom is running in float32 (jax_enable_x64 is off): results will be accurate to "
             "about 1e-4 at best. Call jax.config.update('jax_enable_x64', True) first.",
             stacklevel=2,
         )
-    result = _solve_motion_jit(params, manoeuvre, space, criterion, settings, initial_free)
+    result = _solve_motion_jit(
+        params, manoeuvre, space, criterion, settings, initial_free, constraints, frame_start
+    )
     status = int(result.status)
     if status == Status.DIVERGED:
         raise OptimisationError(
@@ -176,4 +341,14 @@ def optimise_motion(
         )
     if not np.all(np.isfinite(np.asarray(result.motion.coefficients))):
         raise OptimisationError("the optimiser returned non-finite control points.")
+    if result.violation is not None and status != Status.CONVERGED:
+        v = result.violation
+        raise OptimisationError(
+            "the constrained optimiser did not reach a feasible, converged motion after "
+            f"{int(result.outer_iterations)} outer iterations: remaining residual amplitude "
+            f"{float(v.residual_amplitude):.3g} rad ({float(v.residual_relative):.3g} static "
+            f"deflections), scaled violation {float(v.scaled):.3g} > ctol "
+            f"{constraints.solver.ctol:g}. The constraints may be infeasible for this "
+            "duration and spline; loosen them, lengthen the move or add control points."
+        )
     return result

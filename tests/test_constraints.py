@@ -1,0 +1,192 @@
+"""Constrained boom-mode motion (`jboom.MotionConstraints`): the zero-residual end condition
+against an independent solution of the same constrained problem (scipy's B-spline, Gauss-Legendre
+quadrature, the frame and its sensitivities to the control points integrated by DOP853, and
+SLSQP), its constraint and gradient against that integration, and bad input."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.interpolate
+import scipy.optimize
+
+import jboom
+from jboom._constraints import frame_on_grid, residual_constraint
+
+A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
+M1, M2, M, L1, L2, G = 300.0, 100.0, 900.0, 4.0, 2.0, 9.81
+J = M1 * L1**2 / 3 + M * L1**2
+S = (M + M1 / 2) * G * L1
+J2 = M2 * L2**2 / 3
+W = M2 * G * L2
+
+
+class Reference:
+    """The boom-mode problem written again from the equations: the spline from
+    `scipy.interpolate.BSpline`, the mean square torque by numpy's Gauss-Legendre rule on each
+    knot interval, (2b) and its variational equations (the sensitivities of
+    $(\\varphi, \\dot\\varphi)$ to the free control points) by `solve_ivp(DOP853)` at rtol 1e-13."""
+
+    def __init__(self, stiffness, duration, frame_start, n=20, degree=5, k=2):
+        self.T, self.n, self.k, self.degree = duration, n, k, degree
+        self.kk = stiffness * L2**2
+        self.d = S / self.kk
+        self.omega = np.sqrt(self.kk / J2)
+        knots = np.concatenate(
+            [np.zeros(degree), np.linspace(0.0, 1.0, n - degree + 1), np.ones(degree)]
+        )
+        self.basis = scipy.interpolate.BSpline(knots, np.eye(n), degree)
+        self.basis2 = self.basis.derivative(2)
+        g, w = np.polynomial.legendre.leggauss(10)
+        edges = np.linspace(0.0, 1.0, n - degree + 1)
+        mid, half = 0.5 * (edges[1:, None] + edges[:-1, None]), 0.5 * np.diff(edges)[:, None]
+        s = (mid + half * g).ravel()
+        self.weights = (half * w).ravel()
+        self.b0, self.b2 = self.basis(s), self.basis2(s) / duration**2
+        self.fixed = np.concatenate([np.full(k, A0), np.zeros(n - 2 * k), np.full(k, AT)])
+        self.phi_start = 0.0 if frame_start == "zero" else self.equilibrium(A0)
+        self.phi_target = self.equilibrium(AT)
+        self._cache = {}
+
+    def equilibrium(self, alpha):
+        def r(phi):
+            return -S * np.cos(alpha) - W * np.cos(phi) - self.kk * phi
+
+        return scipy.optimize.brentq(r, -1.0, 1.0, xtol=1e-16)
+
+    def full(self, x):
+        c = self.fixed.copy()
+        c[self.k : -self.k] = x
+        return c
+
+    def loss(self, x):
+        """Mean square torque / S^2 and its gradient."""
+        c, k = self.full(x), self.k
+        a = self.b0 @ c
+        m = (J * (self.b2 @ c) + S * np.cos(a)) / S
+        dm = (J * self.b2[:, k:-k] - S * np.sin(a)[:, None] * self.b0[:, k:-k]) / S
+        return np.sum(self.weights * m**2), 2 * (self.weights * m) @ dm
+
+    def frame(self, x):
+        """(phi(T), phi'(T)) and their Jacobian in the free control points."""
+        key = np.asarray(x).tobytes()
+        if key not in self._cache:
+            c, k, nf, T = self.full(x), self.k, self.n - 2 * self.k, self.T
+
+            def rhs(t, y):
+                u = np.array([t / T])
+                b0, b2 = self.basis(u)[0], self.basis2(u)[0] / T**2
+                a = b0 @ c
+                torque = J * (b2 @ c) + S * np.cos(a)
+                d_torque = J * b2[k:-k] - S * np.sin(a) * b0[k:-k]
+                phi, phi_dot, sens, sens_dot = y[0], y[1], y[2 : 2 + nf], y[2 + nf :]
+                phi_ddot = (-torque - W * np.cos(phi) - self.kk * phi) / J2
+                sens_ddot = (-d_torque + W * np.sin(phi) * sens - self.kk * sens) / J2
+                return np.concatenate([[phi_dot, phi_ddot], sens_dot, sens_ddot])
+
+            y0 = np.zeros(2 + 2 * nf)
+            y0[0] = self.phi_start
+            sol = scipy.integrate.solve_ivp(
+                rhs, (0.0, T), y0, method="DOP853", rtol=1e-13, atol=1e-15
+            )
+            y = sol.y[:, -1]
+            self._cache[key] = (y[:2], np.stack([y[2 : 2 + nf], y[2 + nf :]]))
+        return self._cache[key]
+
+    def constraint(self, x):
+        (phi, phi_dot), jac = self.frame(x)
+        value = np.array([(phi - self.phi_target) / self.d, phi_dot / (self.omega * self.d)])
+        return value, jac / np.array([[self.d], [self.omega * self.d]])
+
+    def residual_amplitude(self, x):
+        return float(np.linalg.norm(self.constraint(x)[0]) * self.d)
+
+    def solve(self, x0):
+        done = scipy.optimize.minimize(
+            self.loss,
+            x0,
+            jac=True,
+            method="SLSQP",
+            constraints=[
+                {
+                    "type": "eq",
+                    "fun": lambda x: self.constraint(x)[0],
+                    "jac": lambda x: self.constraint(x)[1],
+                }
+            ],
+            options={"ftol": 1e-13, "maxiter": 200},
+        )
+        assert done.success, done.message
+        return S * np.sqrt(done.fun), done.x
+
+
+def _quintic_free(space):
+    return np.asarray(space.free_part(space.initial_coefficients(A0, AT)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("frame_start", ["zero", "equilibrium"])
+def test_residual_constraint_and_gradient_match_dop853(frame_start):
+    params = jboom.BoomParameters(stiffness=1e5)
+    manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
+    space = jboom.SplineSpace(n_control=20)
+    ref = Reference(1e5, 1.0, frame_start)
+    settings = jboom.SimulationSettings(fixed_steps=15 * 24)  # 40 per period, on the knots
+
+    def constraint(free):
+        motion = space.motion(free, manoeuvre)
+        phi, phi_dot, _ = frame_on_grid(params, motion, jnp.ones(1), frame_start, settings)
+        return residual_constraint(params, motion(1.0), phi[-1], phi_dot[-1])
+
+    x = _quintic_free(space) + 0.01 * np.sin(np.arange(space.n_free))
+    expected, expected_jac = ref.constraint(x)
+    value, jac = jax.jit(lambda y: (constraint(y), jax.jacrev(constraint)(y)))(jnp.asarray(x))
+    np.testing.assert_allclose(value, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(jac, expected_jac, rtol=0, atol=1e-8 * np.abs(expected_jac).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("duration", [1.0, 3.0])
+@pytest.mark.parametrize("frame_start", ["zero", "equilibrium"])
+def test_zero_residual_optimum_matches_slsqp(duration, frame_start):
+    """Soft base (c = 1e5), where the end condition binds: the unconstrained optimum leaves
+    the frame oscillating with several hundredths of a radian; the constrained optimum has
+    the reference's criterion to 1e-7 and (by the reference's own integration) A_res below
+    1e-9 rad."""
+    params = jboom.BoomParameters(stiffness=1e5)
+    manoeuvre = jboom.Manoeuvre(A0, AT, duration)
+    space = jboom.SplineSpace(n_control=20)
+    ref = Reference(1e5, duration, frame_start)
+    free = jboom.optimise_motion(params, manoeuvre, space)
+    free_x = np.asarray(space.free_part(free.motion.coefficients))
+    assert ref.residual_amplitude(free_x) > 0.05  # the unconstrained optimum violates it
+
+    result = jboom.optimise_motion(
+        params,
+        manoeuvre,
+        space,
+        constraints=jboom.MotionConstraints(zero_residual=True),
+        frame_start=frame_start,
+    )
+    assert bool(result.converged)
+    x = np.asarray(space.free_part(result.motion.coefficients))
+    assert ref.residual_amplitude(x) <= 1e-9
+    assert float(result.violation.residual_amplitude) <= 1e-9
+    expected, _ = ref.solve(_quintic_free(space))
+    np.testing.assert_allclose(float(result.criterion), expected, rtol=1e-7)
+    assert float(result.criterion) > float(free.criterion) * (1 + 1e-4)
+
+
+def test_bad_constraint_input():
+    with pytest.raises(jboom.ParameterError, match="zero_residual"):
+        jboom.MotionConstraints(zero_residual="yes")
+    with pytest.raises(jboom.ParameterError, match="frame_start"):
+        jboom.optimise_motion(
+            constraints=jboom.MotionConstraints(zero_residual=True), frame_start="rest"
+        )
+    criterion = jboom.WeightedCriterion({"torque": 1.0, "residual": 1.0}, frame_start="zero")
+    with pytest.raises(jboom.ParameterError, match="contradicts"):
+        jboom.optimise_motion(criterion=criterion, frame_start="equilibrium")
+    with pytest.raises(jboom.ParameterError, match="MotionConstraints"):
+        jboom.optimise_motion(constraints={"zero_residual": True})

@@ -29,10 +29,12 @@ _EXPORTS = {
     "mean_square_torque_rate": "_criteria",
     "residual_amplitude": "_criteria",
     "torque_rate": "_criteria",
+    "CylinderResult": "_cylinder",
     "CylinderSimulation": "_cylinder",
     "cylinder_end_angles": "_cylinder",
     "evaluate_cylinder_motion": "_cylinder",
     "held_frame_angle": "_cylinder",
+    "optimise_cylinder_motion": "_cylinder",
     "simulate_cylinder": "_cylinder",
     "boom_torque": "_dynamics",
     "check_geometry": "_dynamics",
@@ -125,10 +127,12 @@ if TYPE_CHECKING:
     from ._criteria import mean_square_torque_rate as mean_square_torque_rate
     from ._criteria import residual_amplitude as residual_amplitude
     from ._criteria import torque_rate as torque_rate
+    from ._cylinder import CylinderResult as CylinderResult
     from ._cylinder import CylinderSimulation as CylinderSimulation
     from ._cylinder import cylinder_end_angles as cylinder_end_angles
     from ._cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
     from ._cylinder import held_frame_angle as held_frame_angle
+    from ._cylinder import optimise_cylinder_motion as optimise_cylinder_motion
     from ._cylinder import simulate_cylinder as simulate_cylinder
     from ._dataset import load_sweep as load_sweep
     from ._dynamics import boom_torque as boom_torque

@@ -24,14 +24,15 @@ $\\varphi_{eq}(\\alpha_0)$ at the design parameters (`held_frame_angle`).
 integral $q = \\frac1T\\int_0^t M^2\\,dt$, so the RMS torque $\\sqrt{q(T)}$ is exact to the solver's
 tolerance (no quadrature of an oscillating integrand).
 
-**Terminal condition.** A rest-to-rest move ends with the frame at rest in equilibrium,
-$\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$; then $\\alpha(T) = \\alpha_T$,
-$\\dot\\alpha(T) = 0$, and with $\\psi$ held after $T$ nothing moves. `optimise_cylinder_motion`
-imposes it by the augmented Lagrangian of `jboom._constrained` on the scaled constraint
-$$c(x) = \\big((\\varphi(T) - \\varphi_{eq}(\\alpha_T))/d,\\; \\dot\\varphi(T)/(\\omega d)\\big),
-\\qquad d = S/k,$$
-whose norm is the residual amplitude $A_{res}$ (cylinder mode) in units of the static deflection
-$d$; the result reports it.
+**Optimal motion** (`optimise_cylinder_motion`). A rest-to-rest move ends with the frame at
+rest in equilibrium, $\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$; then
+$\\alpha(T) = \\alpha_T$, $\\dot\\alpha(T) = 0$, and with $\\psi$ held after $T$ nothing moves.
+Through (1) this problem is the boom-mode problem with the zero-residual end condition and the
+frame starting in equilibrium (same motions, same $M(t)$, same criterion), so it is solved in
+that form, where the unknown $\\alpha$ is smooth; the command is $\\psi = \\alpha - \\varphi$,
+fitted by a fine spline and checked by running it through the coupled simulation. Validated
+against an independent CasADi/IPOPT transcription of the problem *in $\\psi$*
+(`jboom._transcription`): docs/cylinder-mode.md.
 
 **Open loop off the design point.** `evaluate_cylinder_motion` runs a given $\\psi(t)$ at other
 parameters (say another stiffness): the frame starts at the cylinder-held equilibrium of those
@@ -41,21 +42,26 @@ vibration about the cylinder-held equilibrium at $\\psi(T)$.
 
 from __future__ import annotations
 
-import warnings
-
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constrained import ConstrainedSettings, augmented_lagrangian
+from . import _bspline
+from ._constraints import MotionConstraints
 from ._criteria import mean_square_torque
-from ._dynamics import check_geometry, cylinder_length, rod_force, static_frame_angle
-from ._errors import OptimisationError, ParameterError, SimulationError
-from ._minimise import MinimiseSettings, Status
+from ._dynamics import (
+    check_geometry,
+    cylinder_length,
+    frame_natural_frequency,
+    rod_force,
+    static_frame_angle,
+)
+from ._errors import ParameterError, SimulationError
+from ._optimise import OptimisationResult, optimise_motion
 from ._parameters import BoomParameters
-from ._simulation import SimulationSettings
+from ._simulation import Simulation, SimulationSettings, check_simulation, simulate
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 from ._validation import concrete_or_none
 
@@ -63,26 +69,15 @@ __all__ = [
     "CylinderMeasures",
     "CylinderResult",
     "CylinderSimulation",
+    "resolving_control_points",
     "cylinder_end_angles",
     "cylinder_measures",
     "evaluate_cylinder_motion",
+    "fit_command",
     "held_frame_angle",
     "optimise_cylinder_motion",
     "simulate_cylinder",
-    "solve_cylinder_motion",
 ]
-
-#: Equal Dopri8 steps per knot interval of the fixed-step simulation whose exact Hessian
-#: preconditions the inner L-BFGS solves.
-HESSIAN_STEPS_PER_INTERVAL = 3
-
-#: Preconditioners of the inner solves (see `solve_cylinder_motion`).
-PRECONDITIONERS = ("exact", "surrogate")
-
-#: Default settings of the cylinder-mode optimiser.
-CYLINDER_CONSTRAINED = ConstrainedSettings(
-    inner=MinimiseSettings(method="lbfgs", gtol=1e-6, max_iterations=200), ctol=1e-9
-)
 
 _SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
 
@@ -315,189 +310,187 @@ def evaluate_cylinder_motion(
 
 
 class CylinderResult(eqx.Module):
-    """An optimised cylinder motion.
+    """An optimal cylinder-mode motion (see `optimise_cylinder_motion`).
 
-    - `psi`: the optimal $\\psi(t)$ (`BoomMotion`); `free`: its free control points.
-    - `rms_torque`: $\\sqrt{\\frac1T\\int M^2 dt}$ at the optimum (N m), from the simulation.
-    - `violation`: $\\lVert c(x)\\rVert$, the remaining violation of the terminal condition in
-      units of the static deflection $d = S/k$ (so $A_{res} = d\\,$`violation` rad).
-    - `residual_amplitude`: $A_{res}$ (rad) after the move.
-    - `status`: a `jboom.Status` of the last inner solve (CONVERGED when also the violation
-      met its tolerance); `outer_iterations`, `inner_iterations` (total).
-    - `multipliers`: the Lagrange multipliers of the two terminal constraints.
+    - `psi`: the command $\\psi(t)$, a `BoomMotion` (the clamped spline fitted to
+      $\\alpha - \\varphi$; execute it with `evaluate_cylinder_motion`).
+    - `motion`: the optimal boom motion $\\alpha(t)$ (`BoomMotion`, the optimised spline).
+    - `criterion`: the criterion's value (N m); `rms_torque`: $\\sqrt{\\frac1T\\int M^2 dt}$ (N m).
+    - `violation`: the remaining terminal violation $A_{res}/d$ of
+      $\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$ (units of the static
+      deflection $d = S/(c l_2^2)$, $\\omega = \\sqrt{c l_2^2/J_2}$); `residual_amplitude`:
+      the same in rad.
+    - `simulation`: the boom-mode `jboom.Simulation` of `motion` (frame from equilibrium):
+      $\\alpha, \\varphi, \\psi = \\alpha - \\varphi, M, F_1$ on `n_save` times.
+    - `check`: the `CylinderSimulation` of `psi` (the coupled system, run open-loop);
+      `command_error`: $\\max_t|\\psi_{spline} - (\\alpha - \\varphi)|$ (rad) on the fitting grid;
+      `alpha_error` (rad) and `torque_error` (N m): the largest differences between the
+      coupled simulation of `psi` and `simulation` on the saved times.
+    - `boom`: the boom-mode `OptimisationResult` (iterations, multipliers, ...).
     """
 
     psi: BoomMotion
-    free: jax.Array
+    motion: BoomMotion
+    criterion: jax.Array
     rms_torque: jax.Array
     violation: jax.Array
     residual_amplitude: jax.Array
-    status: jax.Array
-    outer_iterations: jax.Array
-    inner_iterations: jax.Array
-    multipliers: jax.Array
+    simulation: Simulation
+    check: CylinderSimulation
+    command_error: jax.Array
+    alpha_error: jax.Array
+    torque_error: jax.Array
+    boom: OptimisationResult
 
     @property
     def converged(self):
-        return self.status == Status.CONVERGED
+        return self.boom.converged
 
 
-def _problem(params, manoeuvre, space, settings: SimulationSettings, terminal_rest: bool):
-    psi_start, psi_end = cylinder_end_angles(params, manoeuvre)
-    phi_target = static_frame_angle(params, manoeuvre.alpha_end)
-    scale = params.static_moment / params.frame_spring_stiffness
-    omega = jnp.sqrt(params.frame_spring_stiffness / (params.frame_inertia + params.driven_inertia))
-
-    def motion(free):
-        return BoomMotion(
-            space.assemble(free, psi_start, psi_end), manoeuvre.duration, space.degree
-        )
-
-    def measures(free):
-        return cylinder_measures(params, motion(free), settings)
-
-    def loss(free):
-        return measures(free).mean_square_torque / params.static_moment**2
-
-    def constraint(free):
-        m = measures(free)
-        c = jnp.stack([(m.phi_end - phi_target) / scale, m.phi_dot_end / (omega * scale)])
-        return c if terminal_rest else c[:0]
-
-    def surrogate(free):
-        # Boom-mode RMS torque of alpha = psi (a ~ psi up to the frame's small deflection).
-        return mean_square_torque(params, motion(free)) / params.static_moment**2
-
-    hessian_settings = SimulationSettings(
-        fixed_steps=HESSIAN_STEPS_PER_INTERVAL * space.n_intervals
-    )
-
-    def exact(free):
-        # The same loss, with equal steps and DirectAdjoint: forward-over-reverse works.
-        m = cylinder_measures(params, motion(free), hessian_settings, diffrax.DirectAdjoint())
-        return m.mean_square_torque / params.static_moment**2
-
-    initial = space.free_part(space.initial_coefficients(psi_start, psi_end))
-    return motion, loss, constraint, {"exact": exact, "surrogate": surrogate}, initial
+#: Knot intervals of the optimised boom motion per period of the frame's boom-held oscillation,
+#: and intervals added for the smooth part of the motion (default `SplineSpace` of
+#: `optimise_cylinder_motion`). The terminal condition's price is carried by a component of
+#: $M$ at that frequency spread over the whole move, which the spline must resolve: measured
+#: for the paper's T = 3 s case (58 periods), 60, 100 and 140 control points end 25.7, 4.9 and
+#: 0.03 N m above the converged optimum (docs/cylinder-mode.md).
+ALPHA_INTERVALS_PER_PERIOD = 3
+ALPHA_EXTRA_INTERVALS = 15
 
 
-def solve_cylinder_motion(
-    params: BoomParameters,
-    manoeuvre: Manoeuvre,
-    space: SplineSpace,
-    constrained: ConstrainedSettings = CYLINDER_CONSTRAINED,
-    simulation: SimulationSettings = SimulationSettings(),
-    terminal_rest: bool = True,
-    initial_free=None,
-    preconditioner: str = "exact",
-) -> CylinderResult:
-    """The pure optimisation (no checks): minimise the RMS torque over the free control points
-    of $\\psi$ subject to the terminal condition, by the augmented Lagrangian
-    (`jboom._constrained.augmented_lagrangian`) with inner L-BFGS solves preconditioned by
-    $H + \\mu\\,C^\\top C$ ($C$ the constraint's Jacobian):
-
-    - `preconditioner="exact"` (default): $H$ is the exact Hessian of the loss at each inner
-      start, through a simulation with `HESSIAN_STEPS_PER_INTERVAL` equal Dopri8 steps per
-      knot interval and `diffrax.DirectAdjoint` (forward-over-reverse works there; it does not
-      through the default `RecursiveCheckpointAdjoint`). The loss and its gradient themselves
-      use the adaptive `simulation` settings.
-    - `"surrogate"`: $H$ is the Hessian of the boom-mode RMS torque of $\\alpha = \\psi$
-      (simulation-free). Cheap, but a poor model above the cylinder-held frequency, where
-      $\\alpha \\approx J_2/(J_2 + J)\\,\\psi$: the preconditioned spectrum spans about 4e7
-      (measured, 60 control points, T = 1 s), and L-BFGS needs hundreds of iterations.
-    """
-    motion, loss, constraint, hessians, initial = _problem(
-        params, manoeuvre, space, simulation, terminal_rest
-    )
-    x0 = initial if initial_free is None else jnp.asarray(initial_free)
-    x0 = jax.lax.stop_gradient(x0)
-    if preconditioner == "exact":
-        hessian = jax.hessian(hessians["exact"])
-    else:
-        hessian = jax.hessian(hessians["surrogate"])(x0)
-    out = augmented_lagrangian(loss, constraint, x0, constrained, hessian)
-    psi = motion(out.x)
-    m = cylinder_measures(params, psi, simulation)
-    omega = jnp.sqrt(params.frame_spring_stiffness / (params.frame_inertia + params.driven_inertia))
-    offset = m.phi_end - static_frame_angle(params, manoeuvre.alpha_end)
-    return CylinderResult(
-        psi=psi,
-        free=out.x,
-        rms_torque=jnp.sqrt(m.mean_square_torque),
-        violation=out.violation,
-        residual_amplitude=jnp.sqrt(offset**2 + (m.phi_dot_end / omega) ** 2),
-        status=out.status,
-        outer_iterations=out.outer_iterations,
-        inner_iterations=out.inner_iterations,
-        multipliers=out.multipliers,
-    )
+def resolving_control_points(params: BoomParameters, duration, intervals_per_period: int) -> int:
+    """Control points of a quintic spline with `intervals_per_period` knot intervals per period
+    of the frame's boom-held oscillation $\\omega = \\sqrt{c l_2^2/J_2}$ over `duration`
+    (concrete), and at least 15 intervals."""
+    omega = float(np.max(np.asarray(frame_natural_frequency(params, "boom"))))
+    periods = float(np.max(np.asarray(duration))) * omega / (2 * np.pi)
+    return max(15, int(np.ceil(intervals_per_period * periods))) + 5
 
 
-_solve_cylinder_jit = eqx.filter_jit(solve_cylinder_motion)
+def fit_command(
+    t, psi, duration, n_control: int, psi_start, psi_end, n_fixed: int = 2
+) -> BoomMotion:
+    """The clamped quintic spline with `n_control` control points nearest (least squares) to
+    the samples `psi` at the times `t` (s), with the first and last `n_fixed` control points
+    fixed at `psi_start`, `psi_end` (so $\\psi$, $\\dot\\psi$, and for 3, $\\ddot\\psi$, are
+    exact at the ends). Concrete NumPy; the normal equations are banded and well conditioned
+    (the B-spline basis is)."""
+    s = np.asarray(t, dtype=float) / float(duration)
+    basis = _bspline.design_matrix(s, n_control, 5)
+    fixed = np.zeros(n_control)
+    fixed[:n_fixed], fixed[-n_fixed:] = float(psi_start), float(psi_end)
+    free_basis = basis[:, n_fixed:-n_fixed]
+    rhs = np.asarray(psi, dtype=float) - basis @ fixed
+    free = np.linalg.solve(free_basis.T @ free_basis, free_basis.T @ rhs)
+    coefficients = fixed.copy()
+    coefficients[n_fixed:-n_fixed] = free
+    return BoomMotion(jnp.asarray(coefficients), jnp.asarray(duration, dtype=float), 5)
 
 
 def optimise_cylinder_motion(
     params: BoomParameters | None = None,
     manoeuvre: Manoeuvre | None = None,
     space: SplineSpace | None = None,
-    constrained: ConstrainedSettings | None = None,
-    simulation: SimulationSettings | None = None,
+    criterion=None,
     *,
-    terminal_rest: bool = True,
-    initial_free=None,
-    preconditioner: str = "exact",
+    constraints=None,
+    n_save: int = 501,
+    intervals_per_period: int = 16,
+    settings: SimulationSettings = SimulationSettings(),
 ) -> CylinderResult:
-    """Optimise the cylinder motion $\\psi(t)$ for the RMS torque (eq. 5) in cylinder mode, with
-    the frame at rest in equilibrium at $T$ (`terminal_rest=True`, the rest-to-rest move).
+    """Optimise a rest-to-rest cylinder-mode motion: the command $\\psi(t)$ that minimises
+    `criterion` (default the RMS torque, eq. 5) with the frame at rest in equilibrium at $T$.
 
-    **Status: experimental, not validated and not exported.** Measured (docs/cylinder-mode.md):
-    it is slow (tens of seconds per solve) and stops 0.25-0.55 % above the CasADi/IPOPT reference
-    optimum; do not use its results as optima yet.
+    **Method.** With $\\alpha = \\psi + \\varphi$ (1), a command $\\psi$ and the frame starting
+    at rest at $\\varphi_{eq}(\\alpha_0)$ give a boom motion $\\alpha$ and a torque
+    $M = J\\ddot\\alpha + S\\cos\\alpha$ (eq. 4) that drives the frame by (2b); conversely every
+    boom motion gives $\\psi = \\alpha - \\varphi$. The end values
+    $\\psi(T) = \\alpha_T - \\varphi_{eq}(\\alpha_T)$, $\\dot\\psi(T) = 0$ with the terminal
+    condition $\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$ are exactly
+    $\\alpha(T) = \\alpha_T$, $\\dot\\alpha(T) = 0$ with zero residual vibration. So the
+    cylinder-mode problem *is* the boom-mode problem with the zero-residual end condition and
+    the frame starting in equilibrium, with the same $M(t)$ and the same criterion. It is
+    solved in that form (`jboom.optimise_motion` with
+    `MotionConstraints(zero_residual=True)`, `frame_start="equilibrium"`): $\\alpha$ is smooth
+    and a few tens of control points resolve it, whereas $\\psi = \\alpha - \\varphi$ carries the
+    frame's fast oscillation ($\\sqrt{c l_2^2/J_2}$, 19.5 Hz for the paper's values). The command
+    is then $\\psi = \\alpha - \\varphi$ from the simulation, fitted by a clamped quintic spline
+    with `intervals_per_period` knot intervals per period of that oscillation
+    (`fit_command`), and executed open-loop by the coupled simulation (`simulate_cylinder`) as
+    a check: the result reports how closely that reproduces $\\alpha$ and $M$.
 
     **Arguments:**
     - `params`: a `BoomParameters` (default: the paper's values).
     - `manoeuvre`: a `Manoeuvre` (default: 45 deg to 85 deg in 1 s).
-    - `space`: the spline of $\\psi$ (default: 40 control points, degree 5, rest ends).
-    - `constrained`: a `ConstrainedSettings` (tolerances of the augmented Lagrangian).
-    - `simulation`: a `SimulationSettings` for the coupled simulation.
-    - `terminal_rest`: impose $\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$.
-    - `initial_free`: optional starting free control points (default: the quintic).
-    - `preconditioner`: `"exact"` or `"surrogate"` (see `solve_cylinder_motion`).
+    - `space`: the `SplineSpace` of $\\alpha$ (default: `ALPHA_INTERVALS_PER_PERIOD` knot
+      intervals per frame period plus `ALPHA_EXTRA_INTERVALS`: 79 control points for the
+      paper's T = 1 s, 196 for 3 s, 47 for T = 1 s at c = 1e5; rest ends; `ends="smooth"`
+      also gives $\\ddot\\psi = 0$ at the ends).
+    - `criterion`: a boom-mode criterion, e.g. `RMSTorque()` (default) or `TorqueRate(delta)`.
+    - `constraints`: a `jboom.MotionConstraints` with `zero_residual=True` (default: that,
+      with the boom solver's default settings).
+    - `n_save`: saved times of `simulation` and `check`.
+    - `intervals_per_period`: resolution of the command spline (16 reproduces $M$ to a few
+      N m and the RMS torque to about 1e-9 relative for the paper's T = 1 s case).
+    - `settings`: `SimulationSettings` of the reported simulations.
 
-    **Returns:** a `CylinderResult`; check `converged` and `violation`. Raises
-    `ParameterError` for bad input and `OptimisationError` if the optimiser diverged.
+    **Returns:** a `CylinderResult`. Raises `ParameterError` for bad input or too soft a base
+    (cylinder mode needs $c l_2^2 > S + m_2 g\\,\\mathrm{arm}$), `OptimisationError` when the
+    boom solver does not reach a feasible, converged motion, `SimulationError` if a
+    simulation fails.
     """
     params = BoomParameters() if params is None else params
     manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
-    space = SplineSpace(n_control=40) if space is None else space
-    constrained = CYLINDER_CONSTRAINED if constrained is None else constrained
-    simulation = SimulationSettings() if simulation is None else simulation
-    if preconditioner not in PRECONDITIONERS:
+    if space is None:
+        n = resolving_control_points(params, manoeuvre.duration, ALPHA_INTERVALS_PER_PERIOD)
+        space = SplineSpace(n_control=n + ALPHA_EXTRA_INTERVALS)
+    constraints = MotionConstraints(zero_residual=True) if constraints is None else constraints
+    if not isinstance(constraints, MotionConstraints) or not constraints.zero_residual:
         raise ParameterError(
-            f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}."
+            "cylinder mode needs the frame's terminal condition: pass "
+            f"constraints=jboom.MotionConstraints(zero_residual=True), got {constraints!r}."
         )
-    if space.ends != "rest":
-        raise ParameterError(f"cylinder mode supports ends='rest' only, got {space.ends!r}.")
+    if space.monotone:
+        raise ParameterError("cylinder mode does not support monotone=True yet; use False.")
+    if not (isinstance(intervals_per_period, int) and intervals_per_period >= 2):
+        raise ParameterError(
+            f"intervals_per_period must be an integer >= 2, got {intervals_per_period!r}."
+        )
     _check_held_stability(params)
-    if not jax.config.jax_enable_x64:
-        warnings.warn(
-            "jboom is running in float32 (jax_enable_x64 is off): cylinder-mode results will "
-            "be inaccurate. Call jax.config.update('jax_enable_x64', True) first.",
-            stacklevel=2,
-        )
-    result = _solve_cylinder_jit(
+    boom = optimise_motion(
         params,
         manoeuvre,
         space,
-        constrained,
-        simulation,
-        terminal_rest,
-        initial_free,
-        preconditioner,
+        criterion,
+        constraints=constraints,
+        frame_start="equilibrium",
     )
-    if int(result.status) == Status.DIVERGED or not np.isfinite(float(result.rms_torque)):
-        raise OptimisationError(
-            f"the cylinder-mode optimiser diverged after {int(result.outer_iterations)} outer "
-            "iterations. Check the parameters, or use fewer control points."
-        )
-    return result
+    n_control = resolving_control_points(params, manoeuvre.duration, intervals_per_period)
+    fit_grid = 6 * (n_control - 5) + 1
+    fine = simulate(
+        params, boom.motion, frame_start="equilibrium", n_save=fit_grid, settings=settings
+    )
+    check_simulation(fine, settings)
+    psi_start, psi_end = cylinder_end_angles(params, manoeuvre)
+    psi = fit_command(
+        fine.t, fine.psi, manoeuvre.duration, n_control, psi_start, psi_end, space.n_fixed
+    )
+    command_error = jnp.max(jnp.abs(psi(fine.t) - fine.psi))
+    sim = simulate(params, boom.motion, frame_start="equilibrium", n_save=n_save, settings=settings)
+    check_simulation(sim, settings)
+    check = evaluate_cylinder_motion(
+        psi, params, alpha_end=manoeuvre.alpha_end, n_save=n_save, settings=settings
+    )
+    return CylinderResult(
+        psi=psi,
+        motion=boom.motion,
+        criterion=boom.criterion,
+        rms_torque=jnp.sqrt(mean_square_torque(params, boom.motion)),
+        violation=boom.violation.residual_relative,
+        residual_amplitude=boom.violation.residual_amplitude,
+        simulation=sim,
+        check=check,
+        command_error=command_error,
+        alpha_error=jnp.max(jnp.abs(check.alpha - sim.alpha)),
+        torque_error=jnp.max(jnp.abs(check.torque - sim.torque)),
+        boom=boom,
+    )

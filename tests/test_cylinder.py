@@ -14,9 +14,10 @@ import jboom
 from jboom._bspline import clamped_knots
 from jboom._constrained import ConstrainedSettings, augmented_lagrangian
 from jboom._cylinder import (
-    _problem,
     cylinder_end_angles,
+    cylinder_measures,
     evaluate_cylinder_motion,
+    fit_command,
     held_frame_angle,
     simulate_cylinder,
 )
@@ -106,23 +107,46 @@ def test_held_equilibrium_matches_brentq():
         np.testing.assert_allclose(held_frame_angle(params, psi), ref, rtol=1e-13)
 
 
+@pytest.mark.slow
 def test_gradients_match_finite_differences():
+    """Reverse mode through the coupled simulation: the mean-square torque and the frame's end
+    state as functions of the command's control points, against central differences."""
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(duration=1.0)
     space = jboom.SplineSpace(n_control=12)
     settings = jboom.SimulationSettings(rtol=1e-12, atol=1e-14)
-    _, loss, constraint, _, x0 = _problem(params, manoeuvre, space, settings, True)
+    psi0, psiT = cylinder_end_angles(params, manoeuvre)
+    x0 = space.free_part(space.initial_coefficients(psi0, psiT))
     x = x0 + 0.01 * jnp.cos(jnp.arange(x0.size))
     direction = jnp.sin(1.0 + jnp.arange(x0.size))
     eps = np.sqrt(np.finfo(float).eps) * 1.0
+    S, d = params.static_moment, params.static_moment / params.frame_spring_stiffness
 
     def values(y):
-        return jnp.concatenate([loss(y)[None], constraint(y)])
+        psi = jboom.BoomMotion(space.assemble(y, psi0, psiT), manoeuvre.duration, 5)
+        m = cylinder_measures(params, psi, settings)
+        return jnp.stack([m.mean_square_torque / S**2, m.phi_end / d, m.phi_dot_end / d])
 
     analytic = jax.jit(jax.jacrev(values))(x) @ direction
     f = jax.jit(values)
     fd = (f(x + eps * direction) - f(x - eps * direction)) / (2 * eps)
     np.testing.assert_allclose(analytic, fd, rtol=1e-5)
+
+
+def test_fit_command_matches_lstsq_with_scipy_basis():
+    """The command fit is the least-squares spline with fixed end control points: the same
+    problem solved by numpy's lstsq on scipy's B-spline design matrix."""
+    n, T = 30, 2.0
+    t = np.linspace(0.0, T, 400)
+    y = 0.8 + 0.5 * np.sin(t) ** 2 + 1e-3 * np.sin(40 * t)
+    a, b = 0.8, 0.8 + 0.5 * np.sin(T) ** 2
+    fitted = fit_command(t, y, T, n, a, b, 2)
+    basis = BSpline.design_matrix(t / T, clamped_knots(n, 5), 5).toarray()
+    fixed = np.zeros(n)
+    fixed[:2], fixed[-2:] = a, b
+    free, *_ = np.linalg.lstsq(basis[:, 2:-2], y - basis @ fixed, rcond=None)
+    np.testing.assert_allclose(np.asarray(fitted.coefficients)[2:-2], free, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(fitted.coefficients)[[0, 1, -2, -1]], [a, a, b, b])
 
 
 def test_augmented_lagrangian_known_answer():
@@ -176,28 +200,39 @@ def test_bad_input_is_a_parameter_error():
 
 # The independent reference: CasADi/IPOPT Hermite-Simpson collocation -----------------------
 
-#: Converged optimum, T = 1 s (Richardson, p = 4, from N = 800 and 1600; docs/cylinder-mode.md).
-CONVERGED_T1 = 50442.12267660
+#: Converged optima of the cylinder-mode problem (docs/cylinder-mode.md, refinement to
+#: N = 3200 in float64; the last refinement changed them by 3e-12, 5e-10 and 1.2e-10 relative).
+CONVERGED = {(1.0, 5e5): 50442.1220823, (3.0, 5e5): 19675.3909160, (1.0, 1e5): 50503.8836874}
 BOOM_MODE_T1 = 50442.08  # the Euler-Poisson optimum without the terminal condition (design notes)
 
 
 def test_transcription_converges_and_prices_the_terminal_condition():
     pytest.importorskip("casadi")
-    from jboom._transcription import solve_transcription
+    from jboom._transcription import refine_transcription
 
     params = jboom.BoomParameters()
-    a0, aT = np.deg2rad(45.0), np.deg2rad(85.0)
-    r200 = solve_transcription(params, a0, aT, 1.0, 200)
-    r400 = solve_transcription(params, a0, aT, 1.0, 400)
-    assert r200.success and r400.success
-    # Errors measured in the refinement study: 4.5e-3 N m (N=200), 5.8e-5 N m (N=400), plus
-    # IPOPT's termination, which moved the N=400 value by 6e-4 N m between processes.
-    assert abs(r200.rms_torque - CONVERGED_T1) < 1e-2
-    assert abs(r400.rms_torque - CONVERGED_T1) < 1e-3
+    study = refine_transcription(params, np.deg2rad(45.0), np.deg2rad(85.0), 1.0, (200, 400))
+    assert study.succeeded
+    # Errors measured in the refinement study: 4.5e-3 N m (N = 200) and 5.9e-5 N m (N = 400).
+    assert abs(study.values[0] - CONVERGED[1.0, 5e5]) < 1e-2
+    assert abs(study.values[1] - CONVERGED[1.0, 5e5]) < 1e-4
     # The terminal rest costs torque: above the boom-mode optimum, which has no such condition.
-    assert r400.rms_torque > BOOM_MODE_T1 + 0.03
+    assert study.values[1] > BOOM_MODE_T1 + 0.03
 
 
+def test_transcription_refuses_float32_parameters():
+    pytest.importorskip("casadi")
+    from jboom._transcription import solve_transcription
+
+    class Float32Parameters:
+        def __getattr__(self, name):
+            return np.float32(getattr(jboom.BoomParameters(), name))
+
+    with pytest.raises(ValueError, match="float64"):
+        solve_transcription(Float32Parameters(), 0.8, 1.4, 1.0, 20)
+
+
+@pytest.mark.slow
 def test_jboom_simulation_of_the_transcription_optimum():
     """jboom's coupled simulation of the collocation's psi(t) reproduces its RMS torque and
     ends at rest in equilibrium (two independent codes agreeing on the same motion)."""
@@ -218,3 +253,94 @@ def test_jboom_simulation_of_the_transcription_optimum():
     np.testing.assert_allclose(float(sim.rms_torque), ref.rms_torque, rtol=1e-6)
     d = float(params.static_moment / params.frame_spring_stiffness)
     assert float(sim.residual_amplitude) < 1e-4 * d
+
+
+# The cylinder-mode optimum (jboom.optimise_cylinder_motion) against the reference ----------
+
+
+def _check_round_trip(result, params):
+    """`_check_round_trip_motion`, and the executed command's RMS torque is the criterion."""
+    _check_round_trip_motion(result, params)
+    np.testing.assert_allclose(float(result.check.rms_torque), float(result.criterion), rtol=1e-8)
+
+
+def _check_round_trip_motion(result, params):
+    """The command psi, run open-loop through the coupled simulation, reproduces the boom
+    motion and the torque of the optimum and leaves the frame at rest in equilibrium."""
+    d = float(params.static_moment / params.frame_spring_stiffness)
+    check = result.check
+    assert float(result.command_error) < 1e-7
+    assert float(result.alpha_error) < 1e-8
+    assert abs(float(check.alpha_end_error)) < 1e-8
+    assert float(check.residual_amplitude) < 1e-6 * d
+    np.testing.assert_allclose(float(check.rms_torque), float(result.rms_torque), rtol=1e-8)
+    np.testing.assert_allclose(check.psi, result.simulation.psi, rtol=0, atol=1e-7)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("duration", "stiffness", "n_control"),
+    [(1.0, 5e5, 60), (3.0, 5e5, None), (1.0, 1e5, None)],
+)
+def test_cylinder_optimum_matches_casadi(duration, stiffness, n_control):
+    """The criterion of the cylinder-mode optimum against the converged CasADi/IPOPT value
+    (1e-5 relative, the issue's bar; measured 7e-9 for T = 1 s); the terminal condition holds
+    and the command round-trips through the coupled simulation. c = 1e5 is a soft base where
+    the terminal condition binds: its price is 62 N m there, 0.044 N m at c = 5e5."""
+    params = jboom.BoomParameters(stiffness=stiffness)
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), duration)
+    space = None if n_control is None else jboom.SplineSpace(n_control=n_control)
+    result = jboom.optimise_cylinder_motion(params, manoeuvre, space)
+    reference = CONVERGED[duration, stiffness]
+    assert bool(result.converged)
+    assert float(result.violation) <= 1e-9
+    np.testing.assert_allclose(float(result.criterion), reference, rtol=1e-5)
+    # A feasible motion cannot beat the optimum (up to the reference's own error, < 1e-9).
+    assert float(result.criterion) > reference * (1 - 1e-9)
+    _check_round_trip(result, params)
+
+
+def test_cylinder_optimiser_bad_input():
+    params = jboom.BoomParameters()
+    with pytest.raises(jboom.ParameterError, match="zero_residual=True"):
+        jboom.optimise_cylinder_motion(params, constraints=jboom.MotionConstraints())
+    with pytest.raises(jboom.ParameterError, match="c=5000 N/m"):
+        jboom.optimise_cylinder_motion(jboom.BoomParameters(stiffness=5e3))
+    with pytest.raises(jboom.ParameterError, match="intervals_per_period"):
+        jboom.optimise_cylinder_motion(params, intervals_per_period=1)
+
+
+#: The torque-rate criterion's cylinder-mode optimum, delta = 0.01 s, T = 1 s, paper values:
+#: CasADi at N = 800, Richardson from N = 400 and 800 with the observed order 4.5 (the N = 1600
+#: solve stops at IPOPT's acceptable level); uncertainty about 1e-4 N m (docs/cylinder-mode.md).
+CONVERGED_RATE_T1 = 50470.4906
+
+
+@pytest.mark.slow
+def test_cylinder_torque_rate_optimum_matches_casadi():
+    params = jboom.BoomParameters()
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 1.0)
+    result = jboom.optimise_cylinder_motion(params, manoeuvre, criterion=jboom.TorqueRate(0.01))
+    assert bool(result.converged)
+    assert float(result.violation) <= 1e-9
+    np.testing.assert_allclose(float(result.criterion), CONVERGED_RATE_T1, rtol=1e-5)
+    _check_round_trip_motion(result, params)
+
+
+@pytest.mark.slow
+def test_benchmark_cylinder_smoke(tmp_path):
+    """experiments/benchmark_cylinder.py end to end in SMOKE mode (slow: it compiles the
+    constrained solver once, about a minute on two cores)."""
+    pytest.importorskip("casadi")
+    import json
+
+    from test_experiments import _run
+
+    out = tmp_path / "bench"
+    _run("benchmark_cylinder.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "benchmark.json").read_text())
+    case = report["cases"][0]
+    assert case["jboom"]["rel_error"] < 1e-5  # 40 control points: 2e-6
+    assert case["jboom"]["violation"] <= 1e-9
+    assert [g["n_intervals"] for g in case["casadi"]] == [50, 100]
+    assert report["machine"]["jax"] and report["casadi_version"]

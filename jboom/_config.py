@@ -16,7 +16,10 @@ from ._errors import ParameterError
 # The model objects are built on demand (the imports are inside the methods), so that reading
 # and checking options does not import JAX: the CLI configures JAX first.
 
-__all__ = ["OptimizeConfig", "load_config_file"]
+__all__ = ["MODES", "OptimizeConfig", "load_config_file"]
+
+#: What the trajectory commands: the boom angle (the paper) or the cylinder's relative angle.
+MODES = ("boom", "cylinder")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +34,10 @@ class OptimizeConfig:
     1 unless given; `rate_weight` is $\\delta$ (s) in the torque term
     $\\sqrt{\\frac1T\\int (M^2 + \\delta^2\\dot M^2)dt}$; `ends` is `"rest"` or `"smooth"`;
     `monotone` restricts the motion to no reverse motion (monotone control points, exact).
+    `mode` is `"boom"` (the trajectory is $\\alpha(t)$, the paper's) or `"cylinder"` (the
+    trajectory is the cylinder's command $\\psi(t)$, a rest-to-rest move with the frame at rest
+    in equilibrium at both ends: `frame_start` must be `"equilibrium"`, and `n_control` of
+    `None` means the cylinder-mode default resolution, `jboom.optimise_cylinder_motion`).
     `gtol` of `None` means 1e-8, or 1e-6 when a term needs the simulation (the optimum's value
     is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below the simulation's
     accuracy, while its round-off keeps the decrement from reaching 1e-8).
@@ -52,7 +59,7 @@ class OptimizeConfig:
     frame_gravity_arm: float | None = None
     boom_mount: float = 0.5
     frame_mount: float = 1.0
-    n_control: int = 20
+    n_control: int | None = 20
     degree: int = 5
     ends: str = "rest"
     monotone: bool = False
@@ -62,6 +69,7 @@ class OptimizeConfig:
     max_iterations: int = 200
     gtol: float | None = None
     n_save: int = 1001
+    mode: str = "boom"
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -76,6 +84,10 @@ class OptimizeConfig:
                         f"frame_start must be one of {FRAME_STARTS}, got {value!r}."
                     )
                 continue
+            if field.name == "mode":
+                if value not in MODES:
+                    raise ParameterError(f"mode must be one of {MODES}, got {value!r}.")
+                continue
             if field.name in ("ends", "weights"):
                 continue  # checked by the model objects below
             if field.name == "monotone":
@@ -88,7 +100,13 @@ class OptimizeConfig:
                 )
             if not math.isfinite(value):
                 raise ParameterError(f"{field.name} must be finite, got {value!r}.")
+        if self.mode == "cylinder":
+            self._check_cylinder_mode()
+        elif self.n_control is None:
+            raise ParameterError("n_control must be an integer in boom mode, got None.")
         for name in ("n_control", "degree", "max_iterations", "n_save"):
+            if name == "n_control" and self.n_control is None:
+                continue
             if not isinstance(getattr(self, name), int):
                 raise ParameterError(f"{name} must be an integer, got {getattr(self, name)!r}.")
         if self.n_save < 2:
@@ -99,6 +117,18 @@ class OptimizeConfig:
         self.space()
         self.criterion()
         self.minimise_settings()
+
+    def _check_cylinder_mode(self):
+        if self.frame_start != "equilibrium":
+            raise ParameterError(
+                "cylinder mode starts the frame at rest in equilibrium (the cylinder holds "
+                f"psi(0)): frame_start must be 'equilibrium', got {self.frame_start!r}."
+            )
+        if self.monotone:
+            raise ParameterError(
+                "cylinder mode does not support monotone motion yet: drop --monotone (or "
+                "monotone = true) or use --mode boom."
+            )
 
     @classmethod
     def from_mapping(cls, mapping: dict) -> OptimizeConfig:
@@ -139,8 +169,11 @@ class OptimizeConfig:
         return Manoeuvre(np.deg2rad(self.alpha_start), np.deg2rad(self.alpha_end), self.duration)
 
     def space(self):
+        """The `SplineSpace` of $\\alpha$; `None` for cylinder mode's default resolution."""
         from ._trajectory import SplineSpace
 
+        if self.n_control is None:
+            return None
         return SplineSpace(
             n_control=self.n_control, degree=self.degree, ends=self.ends, monotone=self.monotone
         )

@@ -31,6 +31,7 @@ class OptimizeRun:
     result: OptimisationResult
     simulation: Simulation
     summary: dict
+    command: BoomMotion | None = None  # cylinder mode: the command psi(t) as a spline
 
     def arrays(self) -> dict[str, np.ndarray]:
         sim = self.simulation
@@ -41,6 +42,8 @@ class OptimizeRun:
         iterations = int(self.result.iterations)
         arrays["history_criterion"] = np.asarray(self.result.history)[: iterations + 1]
         arrays["history_decrement"] = np.asarray(self.result.decrement_history)[: iterations + 1]
+        if self.command is not None:
+            arrays["command_control_points"] = np.asarray(self.command.coefficients)
         return arrays
 
 
@@ -96,6 +99,8 @@ def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
 
 def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
+    if config.mode == "cylinder":
+        return _run_cylinder(config)
     params = config.parameters()
     criterion = config.criterion()
     manoeuvre, space = config.manoeuvre(), config.space()
@@ -117,12 +122,29 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     check_simulation(simulation, settings)
     check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
     rms_torque, rms_torque_rate, residual = measures
-    sim = simulation
-    summary = {
+    summary = _summary(
+        config,
+        criterion,
+        simulation,
+        criterion_value=float(result.criterion),
+        rms_torque=float(rms_torque),
+        rms_torque_rate=float(rms_torque_rate),
+        residual=float(residual),
+        iterations=int(result.iterations),
+        decrement=float(result.decrement),
+    )
+    return OptimizeRun(config, result, simulation, summary)
+
+
+def _summary(
+    config, criterion, sim, *, criterion_value, rms_torque, rms_torque_rate, residual, **run
+) -> dict:
+    """The JSON summary's keys common to both modes; `run` holds the iteration counts."""
+    return {
         "rms_torque": float(rms_torque),
         "rms_torque_rate": float(rms_torque_rate),
         "peak_torque": float(np.max(np.abs(sim.torque))),
-        "criterion": float(result.criterion),
+        "criterion": float(criterion_value),
         "criterion_name": _criterion_name(config),
         "weights": {name: float(w) for name, w in criterion.weights.items()},
         "rate_weight": float(config.rate_weight),
@@ -132,8 +154,7 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
         "residual_amplitude": float(np.rad2deg(residual)),
         "duration": float(config.duration),
         "converged": True,
-        "iterations": int(result.iterations),
-        "decrement": float(result.decrement),
+        **run,
         "alpha_min": float(np.rad2deg(np.min(sim.alpha))),
         "alpha_max": float(np.rad2deg(np.max(sim.alpha))),
         "phi_min": float(np.rad2deg(np.min(sim.phi))),
@@ -143,7 +164,7 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
         "peak_rod_force": float(np.max(np.abs(sim.rod_force))),
         "rms_rod_force": _rms(sim.rod_force, sim.t),
         "frame_start": config.frame_start,
-        "mode": "boom",
+        "mode": config.mode,
         "units": {
             "rms_torque": "N m",
             "rms_torque_rate": "N m/s",
@@ -158,4 +179,51 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
             "peak_rod_force": "N",
         },
     }
-    return OptimizeRun(config, result, simulation, summary)
+
+
+def _run_cylinder(config: OptimizeConfig) -> OptimizeRun:
+    """Cylinder mode (`jboom.optimise_cylinder_motion`): the arrays' `psi` is the command
+    $\\psi = \\alpha - \\varphi$ of the optimum, `residual_amplitude` the frame's vibration once
+    the cylinder holds $\\psi(T)$ (from the coupled simulation of the command), and the summary
+    adds the terminal violation of the solve and the command's round trip."""
+    from ._cylinder import optimise_cylinder_motion
+
+    params = config.parameters()
+    criterion = config.criterion()
+    result = optimise_cylinder_motion(
+        params, config.manoeuvre(), config.space(), criterion, n_save=config.n_save
+    )
+    boom = result.boom
+    _, rms_torque_rate, _ = _measures(params, result.motion, result.simulation)
+    simulation, check = jax.tree.map(np.asarray, (result.simulation, result.check))
+    check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
+    summary = _summary(
+        config,
+        criterion,
+        simulation,
+        criterion_value=float(result.criterion),
+        rms_torque=float(result.rms_torque),
+        rms_torque_rate=float(rms_torque_rate),
+        residual=float(check.residual_amplitude),
+        iterations=int(boom.iterations),
+        outer_iterations=int(boom.outer_iterations),
+        decrement=None,
+    )
+    summary.update(
+        n_control=int(result.motion.n_control),
+        terminal_violation=float(result.violation),
+        terminal_residual_amplitude=float(np.rad2deg(float(result.residual_amplitude))),
+        alpha_end_error=float(np.rad2deg(float(check.alpha_end_error))),
+        command_control_points=int(result.psi.n_control),
+        command_error=float(np.rad2deg(float(result.command_error))),
+        command_torque_error=float(result.torque_error),
+    )
+    summary["units"].update(
+        residual_amplitude="deg (cylinder mode: the frame with the cylinder holding psi(T))",
+        terminal_violation="A_res / (S/(c l2^2)) of the solve's terminal condition",
+        terminal_residual_amplitude="deg",
+        alpha_end_error="deg (the command run open-loop: alpha(T) - alpha_T)",
+        command_error="deg (max |psi spline - (alpha - phi)|)",
+        command_torque_error="N m (max |M| difference, the command run open-loop)",
+    )
+    return OptimizeRun(config, boom, simulation, summary, command=result.psi)

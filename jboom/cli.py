@@ -52,6 +52,11 @@ _MODEL_OPTIONS = (
 )
 
 
+#: Defaults that differ in cylinder mode: the frame starts in equilibrium, and the spline's
+#: resolution follows the frame's frequency (`jboom.optimise_cylinder_motion`).
+_CYLINDER_DEFAULTS = {"frame_start": "equilibrium", "n_control": None}
+
+
 def _configure_jax(quick_compile: bool = False) -> None:
     """Configure JAX for the command line, before jboom's modules import it.
 
@@ -141,6 +146,14 @@ def _model_options(function):
     help="Frame start: phi(0) = phi0 (the paper) or static equilibrium under the load.",
 )
 @click.option(
+    "--mode",
+    type=click.Choice(["boom", "cylinder"]),
+    default="boom",
+    help="What the trajectory commands: the boom angle alpha(t) (the paper) or the cylinder's "
+    "relative angle psi(t) (a rest-to-rest move ending with the frame at rest in equilibrium; "
+    "the frame starts in equilibrium; docs/cylinder-mode.md).",
+)
+@click.option(
     "--ends",
     type=click.Choice(["rest", "smooth"]),
     default="rest",
@@ -177,16 +190,23 @@ def _model_options(function):
 @click.pass_context
 def optimize(ctx, config_file, out, as_json, no_plots, **options):
     """Optimise the boom's motion for the minimum RMS drive torque (paper eq. 5), or for the
-    torque-rate criterion (--rate-weight) or a weighted sum of terms (--weight)."""
+    torque-rate criterion (--rate-weight) or a weighted sum of terms (--weight); with
+    --mode cylinder, the cylinder's command psi(t) for a rest-to-rest move."""
     from click.core import ParameterSource
 
     try:
         from ._config import OptimizeConfig, load_config_file
 
         values = load_config_file(config_file) if config_file else {}
+        given = set(values)
         for name, value in options.items():
             if name not in values or ctx.get_parameter_source(name) != ParameterSource.DEFAULT:
                 values[name] = value
+                if ctx.get_parameter_source(name) != ParameterSource.DEFAULT:
+                    given.add(name)
+        if values.get("mode") == "cylinder":
+            # Cylinder mode's own defaults, for what the user did not give.
+            values.update({k: v for k, v in _CYLINDER_DEFAULTS.items() if k not in given})
         # Before any JAX array exists: the configuration's checks build some
         _configure_jax(quick_compile=True)
         config = OptimizeConfig.from_mapping(values)
@@ -212,6 +232,8 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
                 f"{name} optimum: {config.alpha_start:g}° → {config.alpha_end:g}° in "
                 f"{config.duration:g} s, c = {config.stiffness:g} N/m"
             )
+            if config.mode == "cylinder":
+                title += "\ncylinder mode: the command is ψ(t), frame at rest at both ends"
             files["overview.png"] = figure_png(overview_figure(arrays, title))
         write_directory(out, files)
     except (JboomError, OSError) as error:

@@ -1,6 +1,9 @@
 """Robust motion: one motion optimised for a range of base stiffness, against the nominal
-optimum at c0, both executed open-loop on stiffness values off the design point (boom-angle
-mode: the drive imposes the same alpha(t) whatever the real stiffness).
+optimum at c0, both executed open-loop on stiffness values off the design point, in both modes:
+boom-angle mode (the drive imposes the same alpha(t) whatever the real stiffness) and cylinder
+mode (the drive imposes the quasi-static command psi = alpha - phi_eq(alpha) of the design
+point, `cylinder_command`, and the boom's motion, the torque and where the boom ends depend on
+the real stiffness).
 
     python experiments/robust_motion.py [--out results/robust_motion] [--docs]
 
@@ -32,9 +35,11 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
+from jboom._cylinder import fit_command  # noqa: E402
 from jboom._io import json_bytes, write_experiment  # noqa: E402
 from jboom._plotting import figure_png, pyplot  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
+from jboom._robust import with_stiffness  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {
@@ -56,6 +61,35 @@ CONFIG = {
     "max_iterations": 40 if SMOKE else 300,
     "smoke": SMOKE,
 }
+
+
+def cylinder_command(params, manoeuvre, motion, n_control: int, n_samples: int = 2001):
+    """The cylinder-mode counterpart of a boom motion: the quasi-static command
+    $\\psi(t) = \\alpha(t) - \\varphi_{eq}(\\alpha(t))$ at the design parameters (what makes
+    the boom follow $\\alpha$ if the frame kept to its equilibrium; its ends are the rest-to-rest
+    cylinder angles), fitted by a clamped quintic spline with `n_control` control points.
+    Returns the spline and the fit's largest error (rad) on the samples."""
+    t = np.linspace(0.0, float(manoeuvre.duration), n_samples)
+    alpha = np.asarray(motion(t))
+    psi = alpha - np.asarray(jboom.static_frame_angle(params, alpha))
+    psi_start, psi_end = jboom.cylinder_end_angles(params, manoeuvre)
+    command = fit_command(t, psi, manoeuvre.duration, n_control, psi_start, psi_end)
+    return command, float(np.max(np.abs(np.asarray(command(t)) - psi)))
+
+
+def cylinder_response(psi, params, grid, alpha_end) -> dict:
+    """Execute the command `psi` open-loop in cylinder mode at every stiffness of `grid`
+    (the coupled simulation, adaptive Dopri8 at rtol 1e-10)."""
+    rows = []
+    for c in grid:
+        sim = jboom.evaluate_cylinder_motion(psi, with_stiffness(params, c), alpha_end=alpha_end)
+        rows.append([sim.rms_torque, sim.residual_amplitude, sim.alpha_end_error])
+    rms_torque, residual, alpha_end_error = np.asarray(rows, dtype=float).T
+    return {
+        "rms_torque": rms_torque,
+        "residual_amplitude": residual,
+        "alpha_end_error": alpha_end_error,
+    }
 
 
 def main(argv=None):
@@ -112,6 +146,11 @@ def main(argv=None):
             params, motion, grid, criterion=base, frame_start=CONFIG["frame_start"]
         )
 
+    cylinder, fit_errors = {}, {}
+    for name, motion in motions.items():
+        psi, fit_errors[name] = cylinder_command(params, manoeuvre, motion, 4 * space.n_control)
+        cylinder[name] = cylinder_response(psi, params, grid, manoeuvre.alpha_end)
+
     in_range = (grid >= sample.min()) & (grid <= sample.max())
     summary = {"design_sample": sample, "optimiser": optimiser, "motions": {}}
     for name, r in responses.items():
@@ -135,9 +174,28 @@ def main(argv=None):
             ),
             "all_succeeded": bool(np.all(np.asarray(r.succeeded))),
         }
+        cyl = cylinder[name]
+        summary["motions"][name]["cylinder_mode"] = {
+            "command_fit_error_rad": fit_errors[name],
+            "rms_torque_at_c0_N_m": float(cyl["rms_torque"][nominal_index]),
+            "rms_torque_range_in_design_range_N_m": [
+                float(cyl["rms_torque"][in_range].min()),
+                float(cyl["rms_torque"][in_range].max()),
+            ],
+            "residual_at_c0_deg": float(np.rad2deg(cyl["residual_amplitude"][nominal_index])),
+            "residual_max_in_design_range_deg": float(
+                np.rad2deg(cyl["residual_amplitude"][in_range].max())
+            ),
+            "residual_max_on_grid_deg": float(np.rad2deg(cyl["residual_amplitude"].max())),
+            "alpha_end_error_max_in_design_range_deg": float(
+                np.rad2deg(np.abs(cyl["alpha_end_error"][in_range]).max())
+            ),
+        }
 
     plt = pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.4))
+    boom_axes, cylinder_axes = axes[0], axes[1]
+    axes = boom_axes
     t = np.linspace(0.0, CONFIG["duration_s"], 401)
     for name, r in responses.items():
         axes[0].loglog(grid, np.rad2deg(np.asarray(r.residual_amplitude)), label=name)
@@ -156,6 +214,22 @@ def main(argv=None):
     axes[2].set_ylabel("drive torque M (kN m), the same at every c")
     axes[2].grid(alpha=0.3)
     axes[0].legend(fontsize=8)
+    axes[0].set_title("boom mode: alpha(t) imposed", fontsize=9)
+    for name, cyl in cylinder.items():
+        cylinder_axes[0].loglog(grid, np.rad2deg(cyl["residual_amplitude"]), label=name)
+        cylinder_axes[1].semilogx(grid, cyl["rms_torque"] / 1e3, label=name)
+        cylinder_axes[2].semilogx(grid, np.rad2deg(np.abs(cyl["alpha_end_error"])), label=name)
+    for ax in cylinder_axes:
+        ax.axvspan(sample.min(), sample.max(), color="0.9", zorder=0)
+        ax.axvline(c0, color="0.5", lw=0.8)
+        ax.set_xlabel("real stiffness c (N/m)")
+        ax.grid(alpha=0.3, which="both")
+    cylinder_axes[0].set_ylabel("residual amplitude (deg), cylinder held")
+    cylinder_axes[0].set_title(
+        "cylinder mode: psi = alpha - phi_eq(alpha) (design c0) imposed", fontsize=9
+    )
+    cylinder_axes[1].set_ylabel("RMS torque (kN m)")
+    cylinder_axes[2].set_ylabel("|alpha(T) - alpha_T| (deg)")
     fig.suptitle(
         f"Open-loop execution off the design point (T = {CONFIG['duration_s']:g} s; "
         f"grey: design range, line: c0 = {c0:.0e} N/m)"
@@ -167,6 +241,8 @@ def main(argv=None):
     for name, r in responses.items():
         for field in ("residual_amplitude", "criterion", "deflection_max", "deflection_rms"):
             arrays[f"{name}_{field}"] = np.asarray(getattr(r, field))
+        for field, values in cylinder[name].items():
+            arrays[f"{name}_cylinder_{field}"] = values
         arrays[f"{name}_coefficients"] = np.asarray(motions[name].coefficients)
     docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
     out = write_experiment(

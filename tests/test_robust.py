@@ -188,3 +188,10 @@ def test_robust_motion_smoke(tmp_path):
     assert all(m["all_succeeded"] for m in motions.values())
     # boom mode: the drive torque does not depend on the real stiffness
     assert all(m["rms_torque_spread_over_c"] < 1e-9 * m["rms_torque_N_m"] for m in motions.values())
+    for m in motions.values():
+        cylinder = m["cylinder_mode"]
+        # the quasi-static command psi = alpha - phi_eq(alpha) is resolved by its spline
+        assert cylinder["command_fit_error_rad"] < 1e-8
+        # cylinder mode: the torque does depend on the real stiffness
+        low, high = cylinder["rms_torque_range_in_design_range_N_m"]
+        assert high - low > 1e-3 * low

@@ -344,3 +344,19 @@ def test_benchmark_cylinder_smoke(tmp_path):
     assert case["jboom"]["violation"] <= 1e-9
     assert [g["n_intervals"] for g in case["casadi"]] == [50, 100]
     assert report["machine"]["jax"] and report["casadi_version"]
+
+
+def test_cylinder_reference_smoke(tmp_path):
+    """experiments/cylinder_reference.py (the refinement study of the docs) in SMOKE mode."""
+    pytest.importorskip("casadi")
+    import json
+
+    from test_experiments import _run
+
+    out = tmp_path / "reference"
+    _run("cylinder_reference.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "reference.json").read_text())
+    (case,) = report["cases"]
+    assert case["n_intervals"] == [50, 100] and case["succeeded"]
+    # N = 100 is 1.7e-5 from the converged value (the docs' table).
+    assert abs(case["values"][-1] - CONVERGED[1.0, 5e5]) < 2e-5 * CONVERGED[1.0, 5e5]

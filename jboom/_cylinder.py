@@ -410,9 +410,11 @@ def optimise_cylinder_motion(
     cylinder-mode problem *is* the boom-mode problem with the zero-residual end condition and
     the frame starting in equilibrium, with the same $M(t)$ and the same criterion. It is
     solved in that form (`jboom.optimise_motion` with
-    `MotionConstraints(zero_residual=True)`, `frame_start="equilibrium"`): $\\alpha$ is smooth
-    and a few tens of control points resolve it, whereas $\\psi = \\alpha - \\varphi$ carries the
-    frame's fast oscillation ($\\sqrt{c l_2^2/J_2}$, 19.5 Hz for the paper's values). The command
+    `MotionConstraints(zero_residual=True)`, `frame_start="equilibrium"`): the optimal
+    $\\alpha$ is the smooth boom-mode optimum plus a small component at the frame's frequency
+    $\\sqrt{c l_2^2/J_2}$ (19.5 Hz for the paper's values) that carries the terminal condition
+    (the default spline resolves it: `ALPHA_INTERVALS_PER_PERIOD`), whereas
+    $\\psi = \\alpha - \\varphi$ carries the frame's whole dynamic deflection. The command
     is then $\\psi = \\alpha - \\varphi$ from the simulation, fitted by a clamped quintic spline
     with `intervals_per_period` knot intervals per period of that oscillation
     (`fit_command`), and executed open-loop by the coupled simulation (`simulate_cylinder`) as

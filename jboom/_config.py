@@ -38,6 +38,9 @@ class OptimizeConfig:
     trajectory is the cylinder's command $\\psi(t)$, a rest-to-rest move with the frame at rest
     in equilibrium at both ends: `frame_start` must be `"equilibrium"`, and `n_control` of
     `None` means the cylinder-mode default resolution, `jboom.optimise_cylinder_motion`).
+    Constraints (boom mode, `jboom.MotionConstraints`): `zero_residual` ends the move with the
+    frame at rest in its equilibrium; `max_speed` (deg/s), `max_torque` (N m) and
+    `max_rod_force` (N) bound $|\\dot\\alpha|$, $|M|$ and $|F_1|$ (`None`: no bound).
     `gtol` of `None` means 1e-8, or 1e-6 when a term needs the simulation (the optimum's value
     is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below the simulation's
     accuracy, while its round-off keeps the decrement from reaching 1e-8).
@@ -70,6 +73,10 @@ class OptimizeConfig:
     gtol: float | None = None
     n_save: int = 1001
     mode: str = "boom"
+    zero_residual: bool = False
+    max_speed: float | None = None
+    max_torque: float | None = None
+    max_rod_force: float | None = None
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -90,9 +97,9 @@ class OptimizeConfig:
                 continue
             if field.name in ("ends", "weights"):
                 continue  # checked by the model objects below
-            if field.name == "monotone":
+            if field.name in ("monotone", "zero_residual"):
                 if not isinstance(value, bool):
-                    raise ParameterError(f"monotone must be true or false, got {value!r}.")
+                    raise ParameterError(f"{field.name} must be true or false, got {value!r}.")
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ParameterError(
@@ -117,6 +124,25 @@ class OptimizeConfig:
         self.space()
         self.criterion()
         self.minimise_settings()
+        self.constraints()
+
+    def constraints(self):
+        """The `jboom.MotionConstraints` (bounds in SI units), or `None` if none is set."""
+        bounds = (self.max_speed, self.max_torque, self.max_rod_force)
+        if not self.zero_residual and all(b is None for b in bounds):
+            return None
+        from ._constraints import MotionConstraints
+
+        units = {"max_speed": "deg/s", "max_torque": "N m", "max_rod_force": "N"}
+        for name, unit in units.items():
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ParameterError(
+                    f"{name} must be a positive bound in {unit}, got {value!r}; leave it out "
+                    "for no bound."
+                )
+        speed = None if self.max_speed is None else np.deg2rad(self.max_speed)
+        return MotionConstraints(self.zero_residual, speed, self.max_torque, self.max_rod_force)
 
     def _check_cylinder_mode(self):
         if self.frame_start != "equilibrium":
@@ -129,6 +155,13 @@ class OptimizeConfig:
                 "cylinder mode does not support monotone motion yet: drop --monotone (or "
                 "monotone = true) or use --mode boom."
             )
+        for name in ("zero_residual", "max_speed", "max_torque", "max_rod_force"):
+            if getattr(self, name) not in (None, False):
+                raise ParameterError(
+                    f"{name} is a boom-mode constraint (cylinder mode always ends with the "
+                    f"frame at rest in equilibrium, and has no bounds yet): drop it or use "
+                    "--mode boom."
+                )
 
     @classmethod
     def from_mapping(cls, mapping: dict) -> OptimizeConfig:

@@ -13,6 +13,22 @@ whose norm is the residual amplitude $A_{res}$ (`jboom.residual_amplitude`) in u
 frame's static deflection $d$. $\\varphi$ comes from a diffrax simulation of (2b) from the
 chosen frame start, differentiated in reverse mode. This is the same problem as cylinder mode
 with the frame's terminal condition (design notes: $\\psi = \\alpha - \\varphi$).
+
+**Bounds** (`max_speed` $v$ in rad/s, `max_torque` $M_{max}$ in N m, `max_rod_force`
+$F_{max}$ in N; `None` = no bound): $|\\dot\\alpha| \\le v$, $|M| \\le M_{max}$ (eq. 4) and
+$|F_1| \\le F_{max}$ (eq. 3, with $\\psi = \\alpha - \\varphi$ from the simulation) on the
+`n_grid` equally spaced times $t_i = iT/(n-1)$, as the scaled inequalities
+$\\pm\\dot\\alpha(t_i)/v - 1 \\le 0$ (and likewise for $M$, $F_1$), so that the solver's `ctol`
+is a relative excess. Between grid points a smooth quantity $q$ can exceed its grid maximum by
+at most $h^2 \\max|\\ddot q|/8$ ($h = T/(n-1)$; the parabola through a peak):
+`optimise_motion` therefore checks every bound again on a grid ten times finer and reports
+the excess it finds there (`ConstraintViolation.*_fine`), raising `OptimisationError` when it
+is above `fine_tolerance` (relative).
+
+**Infeasible bounds** that no motion can satisfy are detected before solving
+(`check_feasible`): a `max_speed` below the mean speed $|\\alpha_T - \\alpha_0|/T$, a
+`max_torque` below the holding torque $S|\\cos\\alpha|$ at either end, a `max_rod_force`
+below the rod force that holds the boom at rest at either end (frame in equilibrium).
 """
 
 from __future__ import annotations
@@ -21,19 +37,31 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._constrained import ConstrainedSettings
-from ._dynamics import boom_torque, frame_natural_frequency, static_frame_angle
-from ._errors import ParameterError
+from ._dynamics import (
+    boom_torque,
+    frame_natural_frequency,
+    holding_torque,
+    rod_force,
+    static_frame_angle,
+)
+from ._errors import OptimisationError, ParameterError
 from ._minimise import MinimiseSettings
 from ._parameters import BoomParameters
 from ._simulation import FRAME_STARTS, SimulationSettings, frame_initial_angle, integrate_frame
-from ._trajectory import BoomMotion
+from ._trajectory import BoomMotion, Manoeuvre
+from ._validation import concrete_or_none
 
 __all__ = [
     "ConstraintViolation",
     "MOTION_CONSTRAINED",
     "MotionConstraints",
+    "bound_excess",
+    "bound_inequality",
+    "bound_values",
+    "check_feasible",
     "frame_on_grid",
     "residual_constraint",
 ]
@@ -49,11 +77,28 @@ MOTION_CONSTRAINED = ConstrainedSettings(
 )
 
 
+def _bound(name, value, unit):
+    if value is None:
+        return None
+    value = jnp.asarray(value, dtype=float)
+    v = concrete_or_none(value)
+    if v is not None and not (np.all(np.isfinite(v)) and np.all(v > 0)):
+        raise ParameterError(
+            f"{name} must be a positive, finite bound in {unit} (or None for no bound), got {v!r}."
+        )
+    return value
+
+
 class MotionConstraints(eqx.Module):
     """Constraints of an optimal boom-mode motion.
 
     - `zero_residual` (static): the frame ends at rest in its equilibrium (see the module's
       docstring); the remaining $A_{res}$ is reported.
+    - `max_speed` (rad/s), `max_torque` (N m), `max_rod_force` (N): bounds on $|\\dot\\alpha|$,
+      $|M|$, $|F_1|$, array leaves (batchable); `None` for no bound. Positive.
+    - `n_grid` (static): points of the time grid on which the bounds are imposed.
+    - `fine_tolerance` (static): the largest relative excess over a bound that
+      `optimise_motion` accepts on the ten-times finer check grid.
     - `simulation` (static): `SimulationSettings` of the frame simulation in the constraint.
       `None` (default): `optimise_motion` picks equal Dopri8 steps, 40 per frame period
       (`jboom.fixed_steps_for`), which make the constraint a smooth function of the motion;
@@ -62,11 +107,41 @@ class MotionConstraints(eqx.Module):
       (default `MOTION_CONSTRAINED`).
     """
 
-    zero_residual: bool = eqx.field(static=True, default=False)
-    simulation: SimulationSettings | None = eqx.field(static=True, default=None)
-    solver: ConstrainedSettings = eqx.field(static=True, default=MOTION_CONSTRAINED)
+    zero_residual: bool = eqx.field(static=True)
+    max_speed: jax.Array | None
+    max_torque: jax.Array | None
+    max_rod_force: jax.Array | None
+    n_grid: int = eqx.field(static=True)
+    fine_tolerance: float = eqx.field(static=True)
+    simulation: SimulationSettings | None = eqx.field(static=True)
+    solver: ConstrainedSettings = eqx.field(static=True)
+
+    def __init__(
+        self,
+        zero_residual: bool = False,
+        max_speed=None,
+        max_torque=None,
+        max_rod_force=None,
+        *,
+        n_grid: int = 201,
+        fine_tolerance: float = 1e-3,
+        simulation: SimulationSettings | None = None,
+        solver: ConstrainedSettings = MOTION_CONSTRAINED,
+    ):
+        self.zero_residual = zero_residual
+        self.max_speed = _bound("max_speed", max_speed, "rad/s")
+        self.max_torque = _bound("max_torque", max_torque, "N m")
+        self.max_rod_force = _bound("max_rod_force", max_rod_force, "N")
+        self.n_grid = n_grid
+        self.fine_tolerance = fine_tolerance
+        self.simulation = simulation
+        self.solver = solver
 
     def __check_init__(self):
+        if not (isinstance(self.n_grid, int) and self.n_grid >= 2):
+            raise ParameterError(f"n_grid must be an integer >= 2, got {self.n_grid!r}.")
+        if not self.fine_tolerance > 0:
+            raise ParameterError(f"fine_tolerance must be positive, got {self.fine_tolerance!r}.")
         if not isinstance(self.zero_residual, bool):
             raise ParameterError(
                 f"zero_residual must be True or False, got {self.zero_residual!r}."
@@ -79,14 +154,21 @@ class MotionConstraints(eqx.Module):
             raise ParameterError(f"solver must be a ConstrainedSettings, got {self.solver!r}.")
 
     @property
+    def bounds(self) -> dict:
+        """The bounds that are set, by name (`speed`, `torque`, `rod_force`)."""
+        named = {"speed": self.max_speed, "torque": self.max_torque}
+        named["rod_force"] = self.max_rod_force
+        return {name: value for name, value in named.items() if value is not None}
+
+    @property
     def needs_simulation(self) -> bool:
         """Whether a constraint needs the frame's simulation."""
-        return self.zero_residual
+        return self.zero_residual or self.max_rod_force is not None
 
     @property
     def any(self) -> bool:
         """Whether any constraint is set."""
-        return self.zero_residual
+        return self.zero_residual or bool(self.bounds)
 
 
 class ConstraintViolation(eqx.Module):
@@ -94,12 +176,22 @@ class ConstraintViolation(eqx.Module):
 
     - `residual_amplitude`: $A_{res}$ (rad) when `zero_residual` is set;
     - `residual_relative`: $A_{res}/d$, in units of the static deflection $d = S/(c l_2^2)$;
-    - `scaled`: the norm of all scaled constraints, what the augmented Lagrangian drives
-      below its `ctol`.
+    - `speed` (rad/s), `torque` (N m), `rod_force` (N): the largest excess of
+      $|\\dot\\alpha|$, $|M|$, $|F_1|$ over its bound on the constraint grid (0 if within);
+    - `speed_fine`, `torque_fine`, `rod_force_fine`: the same on the ten-times finer check
+      grid of `optimise_motion` (NaN from the pure `solve_constrained_motion`);
+    - `scaled`: the solver's violation $\\max(\\lVert c\\rVert_2, \\max_i \\max(g_i, 0))$ of the
+      scaled constraints, which it drives below its `ctol`.
     """
 
     residual_amplitude: jax.Array
     residual_relative: jax.Array
+    speed: jax.Array
+    torque: jax.Array
+    rod_force: jax.Array
+    speed_fine: jax.Array
+    torque_fine: jax.Array
+    rod_force_fine: jax.Array
     scaled: jax.Array
 
 
@@ -129,6 +221,76 @@ def residual_constraint(params: BoomParameters, alpha_end, phi_end, phi_dot_end)
     omega = frame_natural_frequency(params, "boom")
     offset = phi_end - static_frame_angle(params, alpha_end)
     return jnp.stack([offset / d, phi_dot_end / (omega * d)])
+
+
+def bound_values(params: BoomParameters, motion: BoomMotion, ts, phi) -> dict:
+    """$\\dot\\alpha$ (rad/s), $M$ (N m) and $F_1$ (N, with $\\psi = \\alpha - \\varphi$; only if
+    `phi` is given) at the times `ts`."""
+    alpha = motion(ts, 0)
+    torque = boom_torque(params, alpha, motion(ts, 2))
+    values = {"speed": motion(ts, 1), "torque": torque}
+    if phi is not None:
+        values["rod_force"] = rod_force(params, torque, alpha - phi)
+    return values
+
+
+def bound_inequality(constraints: MotionConstraints, values: dict):
+    """The scaled inequalities $\\pm q(t_i)/q_{max} - 1 \\le 0$ of every bound that is set."""
+    parts = [
+        jnp.concatenate([values[name] / bound - 1.0, -values[name] / bound - 1.0])
+        for name, bound in constraints.bounds.items()
+    ]
+    return jnp.concatenate(parts) if parts else jnp.zeros((0,))
+
+
+def bound_excess(constraints: MotionConstraints, values: dict) -> dict:
+    """The largest excess of $|q|$ over its bound (in its unit; 0 if within, or unbounded)."""
+    out = {}
+    for name in ("speed", "torque", "rod_force"):
+        bound = constraints.bounds.get(name)
+        if bound is None:
+            out[name] = jnp.zeros(())
+        else:
+            out[name] = jnp.maximum(jnp.max(jnp.abs(values[name])) - bound, 0.0)
+    return out
+
+
+def check_feasible(params: BoomParameters, manoeuvre: Manoeuvre, constraints: MotionConstraints):
+    """Raise `OptimisationError` for bounds no motion can satisfy (concrete values): a
+    `max_speed` below the mean speed $|\\alpha_T - \\alpha_0|/T$ (the speed's mean over the
+    move is that, so its maximum is at least that), a `max_torque` below the holding torque
+    $S|\\cos\\alpha|$ at either end, or a `max_rod_force` below the holding rod force at either
+    end (the boom at rest, the frame in its equilibrium: the drive holds the boom before and
+    after the move)."""
+    a0, a1 = np.asarray(manoeuvre.alpha_start), np.asarray(manoeuvre.alpha_end)
+    T = np.asarray(manoeuvre.duration)
+    bounds = {name: np.asarray(value) for name, value in constraints.bounds.items()}
+    if "speed" in bounds:
+        mean = np.abs(a1 - a0) / T
+        if np.any(bounds["speed"] < mean):
+            raise OptimisationError(
+                f"infeasible constraints: max_speed {np.rad2deg(bounds['speed'])} deg/s is below "
+                f"the mean speed |alpha_T - alpha_0|/T = {np.rad2deg(mean)} deg/s that any "
+                "motion of this duration needs. Raise the bound or lengthen the move."
+            )
+    ends = np.stack([a0, a1])
+    if "torque" in bounds:
+        held = np.max(np.abs(np.asarray(holding_torque(params, ends))))
+        if np.any(bounds["torque"] < held):
+            raise OptimisationError(
+                f"infeasible constraints: max_torque {bounds['torque']} N m is below the "
+                f"torque {held:.6g} N m that holds the boom at rest at an end of the move. "
+                "Raise the bound."
+            )
+    if "rod_force" in bounds:
+        psi = ends - np.asarray(static_frame_angle(params, ends))
+        force = np.abs(np.asarray(rod_force(params, holding_torque(params, ends), psi)))
+        if np.any(bounds["rod_force"] < np.max(force)):
+            raise OptimisationError(
+                f"infeasible constraints: max_rod_force {bounds['rod_force']} N is below the "
+                f"rod force {np.max(force):.6g} N that holds the boom at rest at an end of the "
+                "move. Raise the bound."
+            )
 
 
 def check_frame_start(frame_start) -> str:

@@ -28,6 +28,10 @@ from ._constrained import augmented_lagrangian
 from ._constraints import (
     ConstraintViolation,
     MotionConstraints,
+    bound_excess,
+    bound_inequality,
+    bound_values,
+    check_feasible,
     check_frame_start,
     frame_on_grid,
     residual_constraint,
@@ -218,29 +222,66 @@ def solve_constrained_motion(
 
         return jax.hessian(cheap)(free)
 
-    def measures(free):
-        """The scaled equality constraints, and whether the simulation succeeded."""
+    grid = jnp.linspace(0.0, 1.0, constraints.n_grid) * duration
+    bounded_force = constraints.max_rod_force is not None
+    ts = grid if bounded_force else jnp.reshape(duration, (1,))
+
+    def frame(free):
+        """(phi, phi_dot) on `ts` (NaN if the simulation failed), or None if not needed."""
+        if not constraints.needs_simulation:
+            return None
+        phi, phi_dot, ok = frame_on_grid(params, motion_of(free), ts, frame_start, simulation)
+        # A failed simulation makes the constraints NaN: the solver reports DIVERGED.
+        nan = jnp.where(ok, 0.0, jnp.nan)
+        return phi + nan, phi_dot + nan
+
+    def equality_of(free, y):
         if not constraints.zero_residual:
-            return jnp.zeros((0,), x0.dtype), jnp.asarray(True)
+            return jnp.zeros((0,), x0.dtype)
         motion = motion_of(free)
-        phi, phi_dot, ok = frame_on_grid(
-            params, motion, jnp.reshape(duration, (1,)), frame_start, simulation
-        )
-        c = residual_constraint(params, motion(duration), phi[-1], phi_dot[-1])
-        return c, ok
+        return residual_constraint(params, motion(duration), y[0][-1], y[1][-1])
+
+    def values_of(free, y):
+        phi = y[0] if bounded_force else None
+        return bound_values(params, motion_of(free), grid, phi)
 
     def equality(free):
-        c, ok = measures(free)
-        # A failed simulation makes the constraint NaN: the solver reports DIVERGED.
-        return c + jnp.where(ok, 0.0, jnp.nan)
+        return equality_of(free, frame(free))
 
-    out = augmented_lagrangian(loss, equality, x0, constraints.solver, hessian)
-    c = equality(out.x)
+    def inequality(free):
+        return bound_inequality(constraints, values_of(free, frame(free)))
+
+    def inequality_jacobian(free):
+        # For the preconditioner only: the rod force's dependence on phi is dropped (phi is
+        # the frame's small deflection), which keeps the simulation out of the Jacobian.
+        y = jax.lax.stop_gradient(frame(free)) if bounded_force else None
+        return jax.jacrev(lambda z: bound_inequality(constraints, values_of(z, y)))(free)
+
+    has_bounds = bool(constraints.bounds)
+    out = augmented_lagrangian(
+        loss,
+        equality,
+        x0,
+        constraints.solver,
+        hessian,
+        inequality=inequality if has_bounds else None,
+        inequality_jacobian=inequality_jacobian if has_bounds else None,
+    )
+    y = frame(out.x)
+    c = equality_of(out.x, y)
+    excess = bound_excess(constraints, values_of(out.x, y) if has_bounds else {})
     d = params.static_moment / params.frame_spring_stiffness
     relative = jnp.linalg.norm(c) if constraints.zero_residual else jnp.zeros((), x0.dtype)
+    nan = jnp.full((), jnp.nan, x0.dtype)
     violation = ConstraintViolation(
         residual_amplitude=relative * d,
         residual_relative=relative,
+        speed=excess["speed"],
+        torque=excess["torque"],
+        rod_force=excess["rod_force"],
+        speed_fine=nan,
+        torque_fine=nan,
+        rod_force_fine=nan,
         scaled=out.violation,
     )
     value = criterion.loss(params, motion_of(out.x))
@@ -315,6 +356,8 @@ def optimise_motion(
         raise ParameterError(
             f"constraints must be a jboom.MotionConstraints or None, got {constraints!r}."
         )
+    if constraints is not None and constraints.any:
+        check_feasible(params, manoeuvre, constraints)
     if constraints is not None and constraints.any and constraints.simulation is None:
         # Steps aligned with the knots (a whole number per knot interval): the torque's
         # higher derivatives jump there, which costs a step that straddles a knot its order.
@@ -341,14 +384,62 @@ def optimise_motion(
         )
     if not np.all(np.isfinite(np.asarray(result.motion.coefficients))):
         raise OptimisationError("the optimiser returned non-finite control points.")
-    if result.violation is not None and status != Status.CONVERGED:
-        v = result.violation
+    if result.violation is None:
+        return result
+    v = result.violation
+    if status != Status.CONVERGED:
         raise OptimisationError(
             "the constrained optimiser did not reach a feasible, converged motion after "
-            f"{int(result.outer_iterations)} outer iterations: remaining residual amplitude "
-            f"{float(v.residual_amplitude):.3g} rad ({float(v.residual_relative):.3g} static "
-            f"deflections), scaled violation {float(v.scaled):.3g} > ctol "
-            f"{constraints.solver.ctol:g}. The constraints may be infeasible for this "
-            "duration and spline; loosen them, lengthen the move or add control points."
+            f"{int(result.outer_iterations)} outer iterations (scaled violation "
+            f"{float(v.scaled):.3g}, ctol {constraints.solver.ctol:g}): "
+            f"{_describe(v)}. The constraints may be infeasible for this duration and "
+            "spline; loosen them, lengthen the move or add control points."
         )
+    fine = _fine_check(params, result.motion, constraints, frame_start)
+    result = dataclasses.replace(
+        result,
+        violation=dataclasses.replace(
+            v,
+            speed_fine=fine["speed"],
+            torque_fine=fine["torque"],
+            rod_force_fine=fine["rod_force"],
+        ),
+    )
+    for name, bound in constraints.bounds.items():
+        if float(fine[name]) > constraints.fine_tolerance * float(bound):
+            raise OptimisationError(
+                f"the optimal motion meets its {name} bound on the {constraints.n_grid}-point "
+                f"constraint grid but exceeds it by {float(fine[name]):.3g} "
+                f"({float(fine[name]) / float(bound):.2g} relative, above fine_tolerance "
+                f"{constraints.fine_tolerance:g}) between grid points; use a larger n_grid."
+            )
     return result
+
+
+def _describe(v: ConstraintViolation) -> str:
+    return (
+        f"residual amplitude {float(v.residual_amplitude):.3g} rad "
+        f"({float(v.residual_relative):.3g} static deflections), excess speed "
+        f"{float(v.speed):.3g} rad/s, torque {float(v.torque):.3g} N m, rod force "
+        f"{float(v.rod_force):.3g} N"
+    )
+
+
+def _fine_check(params, motion, constraints: MotionConstraints, frame_start) -> dict:
+    """Excess over each bound on a grid ten times finer than the constraint grid, the frame
+    by the adaptive default simulation (see `jboom._constraints`)."""
+    n = 10 * (constraints.n_grid - 1) + 1
+    if not constraints.bounds:
+        zero = jnp.zeros(())
+        return {"speed": zero, "torque": zero, "rod_force": zero}
+    return _fine_excess(params, motion, constraints, frame_start, n)
+
+
+@eqx.filter_jit
+def _fine_excess(params, motion, constraints, frame_start, n):
+    ts = jnp.linspace(0.0, 1.0, n) * motion.duration
+    phi = None
+    if constraints.max_rod_force is not None:
+        phi, _, ok = frame_on_grid(params, motion, ts, frame_start, SimulationSettings())
+        phi = phi + jnp.where(ok, 0.0, jnp.nan)
+    return bound_excess(constraints, bound_values(params, motion, ts, phi))

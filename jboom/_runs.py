@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._config import OptimizeConfig
+from ._constraints import check_feasible
 from ._criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
 from ._dynamics import check_geometry
 from ._errors import OptimisationError
@@ -104,10 +105,21 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     params = config.parameters()
     criterion = config.criterion()
     manoeuvre, space = config.manoeuvre(), config.space()
+    constraints = config.constraints()
+    if constraints is not None:  # infeasible bounds fail now, before anything compiles
+        check_feasible(params, manoeuvre, constraints)
     settings = SimulationSettings()
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         ahead = pool.submit(_compile_ahead, params, manoeuvre, space, config, settings)
-        result = optimise_motion(params, manoeuvre, space, criterion, config.minimise_settings())
+        result = optimise_motion(
+            params,
+            manoeuvre,
+            space,
+            criterion,
+            config.minimise_settings(),
+            constraints=constraints,
+            frame_start=config.frame_start,
+        )
         jax.block_until_ready(result)
         ahead.exception()  # wait; a failure there shows again below, with a clear error
     if int(result.status) != Status.CONVERGED:
@@ -131,9 +143,35 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
         rms_torque_rate=float(rms_torque_rate),
         residual=float(residual),
         iterations=int(result.iterations),
-        decrement=float(result.decrement),
+        decrement=None if result.violation is not None else float(result.decrement),
     )
+    if result.violation is not None:
+        summary.update(_constraint_summary(config, result))
     return OptimizeRun(config, result, simulation, summary)
+
+
+def _constraint_summary(config: OptimizeConfig, result: OptimisationResult) -> dict:
+    """The constraints, their remaining violations (degrees for angles) and whether they are
+    satisfied (`optimise_motion` raises when they are not, so a written result always is)."""
+    v = jax.tree.map(np.asarray, result.violation)
+    return {
+        "constraints": {
+            "zero_residual": bool(config.zero_residual),
+            "max_speed": config.max_speed,
+            "max_torque": config.max_torque,
+            "max_rod_force": config.max_rod_force,
+        },
+        "violation": {
+            "residual_amplitude": float(np.rad2deg(v.residual_amplitude)),
+            "residual_relative": float(v.residual_relative),
+            "speed": float(np.rad2deg(v.speed_fine)),
+            "torque": float(v.torque_fine),
+            "rod_force": float(v.rod_force_fine),
+            "scaled": float(v.scaled),
+        },
+        "constraints_satisfied": bool(result.converged),
+        "outer_iterations": int(result.outer_iterations),
+    }
 
 
 def _summary(
@@ -177,6 +215,10 @@ def _summary(
             "overshoot": "deg (how far alpha passes its end angles; 0 = never)",
             "phi_min": "deg",
             "peak_rod_force": "N",
+            "constraints": "max_speed deg/s, max_torque N m, max_rod_force N",
+            "violation": "residual_amplitude deg (residual_relative in static deflections "
+            "S/(c l2^2)); speed deg/s, torque N m, rod_force N: excess over the bound on a "
+            "grid ten times finer than the constraint grid; scaled: the solver's measure",
         },
     }
 

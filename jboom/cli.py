@@ -49,6 +49,9 @@ _MODEL_OPTIONS = (
         "Convergence tolerance on the Newton decrement [default: 1e-8; 1e-6 with simulated terms].",
     ),
     ("n_save", int, "Number of saved time points."),
+    ("max_speed", float, "Bound on the boom's speed |alpha'|, deg/s (boom mode)."),
+    ("max_torque", float, "Bound on the drive torque |M|, N m (boom mode)."),
+    ("max_rod_force", float, "Bound on the cylinder's rod force |F1|, N (boom mode)."),
 )
 
 
@@ -158,6 +161,12 @@ def _model_options(function):
     type=click.Choice(["rest", "smooth"]),
     default="rest",
     help="End conditions: rest (a = a0/aT, a' = 0) or smooth (also a'' = 0: no torque jump).",
+)
+@click.option(
+    "--zero-residual/--no-zero-residual",
+    default=False,
+    help="End the move with the frame at rest in its equilibrium (no residual vibration), "
+    "exactly up to a reported violation (boom mode; docs/constraints.md).",
 )
 @click.option(
     "--monotone/--no-monotone",

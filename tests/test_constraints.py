@@ -147,13 +147,13 @@ def test_residual_constraint_and_gradient_match_dop853(frame_start):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("duration", [1.0, 3.0])
-@pytest.mark.parametrize("frame_start", ["zero", "equilibrium"])
+@pytest.mark.parametrize(("duration", "frame_start"), [(1.0, "zero"), (3.0, "equilibrium")])
 def test_zero_residual_optimum_matches_slsqp(duration, frame_start):
     """Soft base (c = 1e5), where the end condition binds: the unconstrained optimum leaves
-    the frame oscillating with several hundredths of a radian; the constrained optimum has
-    the reference's criterion to 1e-7 and (by the reference's own integration) A_res below
-    1e-9 rad."""
+    the frame oscillating with more than 0.05 rad; the constrained optimum has the reference's
+    criterion to 1e-7 and (by the reference's own integration) A_res below 1e-9 rad. (The
+    other two combinations, measured once, are in docs/constraints.md: the reference's SLSQP
+    takes 100-150 iterations of 2-5 s each there.)"""
     params = jboom.BoomParameters(stiffness=1e5)
     manoeuvre = jboom.Manoeuvre(A0, AT, duration)
     space = jboom.SplineSpace(n_control=20)
@@ -190,3 +190,75 @@ def test_bad_constraint_input():
         jboom.optimise_motion(criterion=criterion, frame_start="equilibrium")
     with pytest.raises(jboom.ParameterError, match="MotionConstraints"):
         jboom.optimise_motion(constraints={"zero_residual": True})
+
+
+def _slsqp_bounds(ref, n_grid, max_speed=None, max_torque=None):
+    """The same bounds on the same grid, from scipy's B-spline, by SLSQP (analytic
+    Jacobians)."""
+    k, T = ref.k, ref.T
+    s = np.linspace(0.0, 1.0, n_grid)
+    b0, b1 = ref.basis(s), ref.basis.derivative(1)(s) / T
+    b2 = ref.basis2(s) / T**2
+    constraints = []
+    if max_speed is not None:
+        for sign in (1.0, -1.0):
+            constraints.append(
+                {
+                    "type": "ineq",
+                    "fun": lambda x, sg=sign: 1.0 - sg * (b1 @ ref.full(x)) / max_speed,
+                    "jac": lambda x, sg=sign: -sg * b1[:, k:-k] / max_speed,
+                }
+            )
+    if max_torque is not None:
+
+        def torque(x):
+            c = ref.full(x)
+            a = b0 @ c
+            value = J * (b2 @ c) + S * np.cos(a)
+            return value, J * b2[:, k:-k] - S * np.sin(a)[:, None] * b0[:, k:-k]
+
+        for sign in (1.0, -1.0):
+            constraints.append(
+                {
+                    "type": "ineq",
+                    "fun": lambda x, sg=sign: 1.0 - sg * torque(x)[0] / max_torque,
+                    "jac": lambda x, sg=sign: -sg * torque(x)[1] / max_torque,
+                }
+            )
+    space = jboom.SplineSpace(n_control=ref.n)
+    done = scipy.optimize.minimize(
+        ref.loss,
+        _quintic_free(space),
+        jac=True,
+        method="SLSQP",
+        constraints=constraints,
+        options={"ftol": 1e-13, "maxiter": 500},
+    )
+    assert done.success, done.message
+    return S * np.sqrt(done.fun), done.x
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "bounds", [{"max_speed": np.deg2rad(50.0)}, {"max_torque": 84000.0}], ids=["speed", "torque"]
+)
+def test_speed_and_torque_bounds_match_slsqp(bounds):
+    """Paper values, T = 1 s (unconstrained peaks: 58.8 deg/s, 104489 N m): each bound binds."""
+    params, manoeuvre = jboom.BoomParameters(), jboom.Manoeuvre(A0, AT, 1.0)
+    space = jboom.SplineSpace(n_control=20)
+    free = jboom.optimise_motion(params, manoeuvre, space)
+    result = jboom.optimise_motion(
+        params, manoeuvre, space, constraints=jboom.MotionConstraints(**bounds)
+    )
+    assert bool(result.converged)
+    expected, _ = _slsqp_bounds(Reference(5e5, 1.0, "zero"), 201, **bounds)
+    np.testing.assert_allclose(float(result.criterion), expected, rtol=1e-7)
+    assert float(result.criterion) > float(free.criterion) * (1 + 1e-4)
+    t = np.linspace(0.0, 1.0, 20001)
+    motion = result.motion
+    if "max_speed" in bounds:
+        peak, bound = np.max(np.abs(np.asarray(motion(t, 1)))), bounds["max_speed"]
+    else:
+        torque = jboom.boom_torque(params, motion(t), motion(t, 2))
+        peak, bound = np.max(np.abs(np.asarray(torque))), bounds["max_torque"]
+    assert bound * (1 - 1e-6) <= peak <= bound * (1 + 1e-4)  # binds; between-grid excess small

@@ -360,3 +360,20 @@ def test_cylinder_reference_smoke(tmp_path):
     assert case["n_intervals"] == [50, 100] and case["succeeded"]
     # N = 100 is 1.7e-5 from the converged value (the docs' table).
     assert abs(case["values"][-1] - CONVERGED[1.0, 5e5]) < 2e-5 * CONVERGED[1.0, 5e5]
+
+
+@pytest.mark.slow
+def test_cylinder_figures_smoke(tmp_path):
+    """experiments/cylinder_figures.py in SMOKE mode: jboom's optimum and the CasADi one agree
+    (40 control points against N = 100: both within 2e-5 of the converged value)."""
+    pytest.importorskip("casadi")
+    import json
+
+    from test_experiments import _run
+
+    out = tmp_path / "figures"
+    _run("cylinder_figures.py", "--out", str(out), tmp_path=tmp_path)
+    (row,) = json.loads((out / "results.json").read_text())
+    for value in (row["criterion"], row["casadi_criterion"]):
+        assert abs(value - CONVERGED[1.0, 5e5]) < 2e-5 * CONVERGED[1.0, 5e5]
+    assert (out / "cylinder_optimum.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

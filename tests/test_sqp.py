@@ -1,0 +1,197 @@
+"""Equality-constrained SQP (`jboom._sqp`) against scipy's SLSQP on analytic problems, and the
+zero-residual boom problem solved by it (`jboom._zero_residual`) against the augmented
+Lagrangian and independent references: scipy's SLSQP with DOP853 variational equations
+(`test_constraints.Reference`) and the converged CasADi + IPOPT optimum
+(docs/cylinder-mode.md)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.optimize
+from test_constraints import Reference
+
+import jboom
+from jboom._sqp import SQPSettings, sqp
+from jboom._zero_residual import frame_end_forward, solve_zero_residual
+
+A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
+
+
+def _slsqp(f, c, x0):
+    out = scipy.optimize.minimize(
+        lambda x: float(f(jnp.asarray(x))),
+        x0,
+        jac=lambda x: np.asarray(jax.grad(f)(jnp.asarray(x))),
+        method="SLSQP",
+        constraints=[
+            {
+                "type": "eq",
+                "fun": lambda x: np.asarray(c(jnp.asarray(x))),
+                "jac": lambda x: np.asarray(jax.jacfwd(c)(jnp.asarray(x))),
+            }
+        ],
+        options={"ftol": 1e-15, "maxiter": 500},
+    )
+    assert out.success, out.message
+    return out
+
+
+def test_known_answer_matches_slsqp():
+    # min (x0 - 2)^2 + 2 (x1 + 1)^2 + x0 x1  s.t.  x0^2 + x1 = 1.
+    def f(x):
+        return (x[0] - 2) ** 2 + 2 * (x[1] + 1) ** 2 + x[0] * x[1]
+
+    def c(x):
+        return jnp.stack([x[0] ** 2 + x[1] - 1])
+
+    out = jax.jit(lambda x0: sqp(f, c, x0, SQPSettings(gtol=1e-10, ctol=1e-12)))(jnp.zeros(2))
+    ref = _slsqp(f, c, np.zeros(2))
+    assert int(out.status) == jboom.Status.CONVERGED
+    assert float(out.violation) <= 1e-12
+    np.testing.assert_allclose(out.x, ref.x, rtol=1e-7)
+    np.testing.assert_allclose(out.value, ref.fun, rtol=1e-12)
+    # Stationarity of the Lagrangian with the reported multipliers.
+    assert float(out.kkt_residual) <= 1e-8
+
+
+def test_curved_constraints_match_slsqp():
+    """Rosenbrock in 4 variables on a sphere and a bilinear surface (nonconvex objective,
+    curved constraints: the SR1 curvature, the l1 line search and the second-order correction
+    are all exercised)."""
+
+    def f(x):
+        return jnp.sum(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2)
+
+    def c(x):
+        return jnp.stack([x @ x - 2.0, x[0] * x[1] - 0.3 * x[2]])
+
+    x0 = np.full(4, 0.5)
+    out = jax.jit(lambda y: sqp(f, c, y))(jnp.asarray(x0))
+    ref = _slsqp(f, c, x0)
+    assert int(out.status) == jboom.Status.CONVERGED
+    assert float(out.violation) <= 1e-9
+    np.testing.assert_allclose(out.x, ref.x, rtol=1e-6)
+    np.testing.assert_allclose(out.value, ref.fun, rtol=1e-10)
+
+
+def test_iteration_cap_reports_status_and_violation():
+    def f(x):
+        return jnp.sum(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2)
+
+    def c(x):
+        return jnp.stack([x @ x - 2.0])
+
+    out = sqp(f, c, jnp.full(4, 0.5), SQPSettings(max_iterations=1))
+    assert int(out.status) == jboom.Status.MAX_ITERATIONS
+    assert int(out.iterations) == 1
+    np.testing.assert_allclose(out.violation, abs(float(c(out.x)[0])), rtol=1e-12)
+
+
+def test_nonfinite_constraint_is_diverged():
+    out = sqp(lambda x: x @ x, lambda x: jnp.stack([jnp.log(x[0] - 5.0)]), jnp.zeros(3))
+    assert int(out.status) == jboom.Status.DIVERGED
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("max_iterations", 0, "max_iterations must be an integer >= 1, got 0"),
+        ("gtol", 0.0, "gtol must be positive, got 0.0"),
+        ("ctol", -1.0, "ctol must be positive, got -1.0"),
+        ("armijo", 0.7, r"armijo must be in \(0, 0.5\), got 0.7"),
+    ],
+)
+def test_bad_settings_are_parameter_errors(field, value, message):
+    with pytest.raises(jboom.ParameterError, match=message):
+        SQPSettings(**{field: value})
+
+
+def test_forward_frame_needs_fixed_steps():
+    space = jboom.SplineSpace(n_control=8)
+    manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
+    motion = space.motion(space.free_part(space.initial_coefficients(A0, AT)), manoeuvre)
+    with pytest.raises(jboom.ParameterError, match="fixed_steps"):
+        frame_end_forward(jboom.BoomParameters(), motion, "zero", jboom.SimulationSettings())
+
+
+def _steps(params, duration, space):
+    steps = jboom.fixed_steps_for(params, duration, steps_per_period=40)
+    return jboom.SimulationSettings(fixed_steps=space.n_intervals * -(-steps // space.n_intervals))
+
+
+@pytest.mark.slow
+def test_forward_jacobian_matches_dop853():
+    """The forward-mode constraint Jacobian against the DOP853 variational equations."""
+    params = jboom.BoomParameters(stiffness=1e5)
+    manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
+    space = jboom.SplineSpace(n_control=20)
+    settings = _steps(params, 1.0, space)
+    ref = Reference(1e5, 1.0, "equilibrium")
+
+    def constraint(free):
+        motion = space.motion(free, manoeuvre)
+        phi, phi_dot, _ = frame_end_forward(params, motion, "equilibrium", settings)
+        return jboom._constraints.residual_constraint(params, motion(1.0), phi, phi_dot)
+
+    x = np.asarray(space.free_part(space.initial_coefficients(A0, AT)))
+    x = x + 0.01 * np.sin(np.arange(space.n_free))
+    expected, expected_jac = ref.constraint(x)
+    value, jac = jax.jit(lambda y: (constraint(y), jax.jacfwd(constraint)(y)))(jnp.asarray(x))
+    np.testing.assert_allclose(value, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(jac, expected_jac, rtol=0, atol=1e-8 * np.abs(expected_jac).max())
+
+
+def _both(params, duration, n_control):
+    """(SQP result, criterion), (augmented Lagrangian OptimisationResult) for the
+    zero-residual problem, frame from equilibrium, RMS torque."""
+    manoeuvre = jboom.Manoeuvre(A0, AT, duration)
+    space = jboom.SplineSpace(n_control=n_control)
+    criterion = jboom.RMSTorque()
+    simulation = _steps(params, duration, space)
+
+    @jax.jit
+    def solve(params, manoeuvre):
+        free, out = solve_zero_residual(
+            params, manoeuvre, space, criterion, "equilibrium", simulation
+        )
+        return out, criterion.from_loss(params, out.value)
+
+    ours, value = solve(params, manoeuvre)
+    al = jboom.optimise_motion(
+        params,
+        manoeuvre,
+        space,
+        constraints=jboom.MotionConstraints(zero_residual=True, simulation=simulation),
+        frame_start="equilibrium",
+    )
+    return ours, float(value), al
+
+
+@pytest.mark.slow
+def test_zero_residual_paper_values_match_al_and_casadi():
+    """Paper values, T = 1 s, 60 control points: the SQP optimum equals the augmented
+    Lagrangian's and the converged CasADi + IPOPT optimum of the continuous problem
+    (50442.1220823 N m, docs/cylinder-mode.md; this spline is 6.9e-9 above it) to 1e-7."""
+    ours, value, al = _both(jboom.BoomParameters(), 1.0, 60)
+    assert int(ours.status) == jboom.Status.CONVERGED
+    assert float(ours.violation) <= 1e-9
+    np.testing.assert_allclose(value, float(al.criterion), rtol=1e-7)
+    np.testing.assert_allclose(value, 50442.1220823, rtol=1e-7)
+
+
+@pytest.mark.slow
+def test_zero_residual_soft_base_matches_al_and_slsqp():
+    """Soft base c = 1e5, T = 1 s, 20 control points, where the end condition binds (+0.60 %
+    over the unconstrained optimum): the SQP optimum equals the augmented Lagrangian's and
+    the SLSQP + DOP853 reference on the same spline (50746.765758148 N m, measured by
+    `test_constraints.Reference`, docs/constraints.md) to 1e-7; by the reference's own
+    integration the SQP motion ends with A_res below 1e-9 rad."""
+    params = jboom.BoomParameters(stiffness=1e5)
+    ours, value, al = _both(params, 1.0, 20)
+    assert int(ours.status) == jboom.Status.CONVERGED
+    assert float(ours.violation) <= 1e-9
+    np.testing.assert_allclose(value, float(al.criterion), rtol=1e-7)
+    np.testing.assert_allclose(value, 50746.765758148, rtol=1e-7)
+    ref = Reference(1e5, 1.0, "equilibrium")
+    assert ref.residual_amplitude(np.asarray(ours.x)) <= 1e-9

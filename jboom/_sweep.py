@@ -411,6 +411,8 @@ def solve_batch(
         index = np.minimum(np.arange(padded), size - 1)
         batch = _take(batch, index)
     sharding = NamedSharding(Mesh(np.asarray(devices), ("points",)), PartitionSpec("points"))
+    if jax.process_count() > 1:  # every process holds the whole batch: place it from NumPy
+        batch = jax.tree.map(lambda x: np.asarray(x) if eqx.is_array(x) else x, batch)
     batch = jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, batch)
     result = _solve_sharded(batch, space, settings, frame, sharding)
     if not all(x.is_fully_addressable for x in jax.tree.leaves(result)):

@@ -19,7 +19,7 @@ def _invoke(tmp_path, *args):
     return result, out
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_zero_residual_run_matches_the_slsqp_reference(tmp_path):
     result, out = _invoke(
         tmp_path, "--zero-residual", "--stiffness", "1e5", "--frame-start", "equilibrium"

@@ -146,7 +146,7 @@ def test_residual_constraint_and_gradient_match_dop853(frame_start):
     np.testing.assert_allclose(jac, expected_jac, rtol=0, atol=1e-8 * np.abs(expected_jac).max())
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 @pytest.mark.parametrize(("duration", "frame_start"), [(1.0, "zero"), (3.0, "equilibrium")])
 def test_zero_residual_optimum_matches_slsqp(duration, frame_start):
     """Soft base (c = 1e5), where the end condition binds: the unconstrained optimum leaves

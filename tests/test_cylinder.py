@@ -277,7 +277,7 @@ def _check_round_trip_motion(result, params):
     np.testing.assert_allclose(check.psi, result.simulation.psi, rtol=0, atol=1e-7)
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 @pytest.mark.parametrize(
     ("duration", "stiffness", "n_control"),
     [(1.0, 5e5, 60), (3.0, 5e5, None), (1.0, 1e5, None)],
@@ -316,7 +316,7 @@ def test_cylinder_optimiser_bad_input():
 CONVERGED_RATE_T1 = 50470.4906
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_cylinder_torque_rate_optimum_matches_casadi():
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 1.0)
@@ -327,7 +327,7 @@ def test_cylinder_torque_rate_optimum_matches_casadi():
     _check_round_trip_motion(result, params)
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_benchmark_cylinder_smoke(tmp_path):
     """experiments/benchmark_cylinder.py end to end in SMOKE mode (slow: it compiles the
     constrained solver once, about a minute on two cores)."""
@@ -362,7 +362,7 @@ def test_cylinder_reference_smoke(tmp_path):
     assert abs(case["values"][-1] - CONVERGED[1.0, 5e5]) < 2e-5 * CONVERGED[1.0, 5e5]
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_cylinder_figures_smoke(tmp_path):
     """experiments/cylinder_figures.py in SMOKE mode: jboom's optimum and the CasADi one agree
     (40 control points against N = 100: both within 2e-5 of the converged value)."""

@@ -189,9 +189,7 @@ def sqp(
     def status_of(point: _Point, it):
         finite = jnp.all(jnp.isfinite(point.step)) & jnp.isfinite(point.f)
         finite = finite & jnp.all(jnp.isfinite(point.c))
-        converged = (jnp.linalg.norm(point.c) <= settings.ctol) & (
-            point.decrement <= settings.gtol
-        )
+        converged = (jnp.linalg.norm(point.c) <= settings.ctol) & (point.decrement <= settings.gtol)
         status = jnp.where(it >= settings.max_iterations, Status.MAX_ITERATIONS, -1)
         status = jnp.where(converged, Status.CONVERGED, status)
         return jnp.where(finite, status, Status.DIVERGED)

@@ -6,15 +6,18 @@ $$c(x) = \\Big(\\frac{\\varphi(T) - \\varphi_{eq}(\\alpha_T)}{d},\\;
 the motion).
 
 The criterion's Hessian is exact and cheap (no simulation). The constraint's $2 \\times n$
-Jacobian is taken in **forward mode**: diffrax's `ForwardMode` adjoint pushes all $n$ tangents
-of the control points through one Dopri8 integration with equal steps (the
-`SimulationSettings.fixed_steps` of the constraint), instead of two checkpointed reverse
-passes. Each SQP iteration costs one such Jacobian and usually one plain simulation (the line
-search's trial point); see docs/constraints.md for the timings against the augmented
-Lagrangian and CasADi + IPOPT.
+Jacobian is not taken by checkpointed reverse mode (two backward passes, ~15 times a forward
+solve each) but either by the frame's **transition matrix** (`frame_end_transition`, the
+default: four more states in one integration, then a quadrature, whatever $n$) or by
+**forward mode** (`frame_end_forward`: diffrax's `ForwardMode` adjoint pushes all $n$ tangents
+of the control points through one Dopri8 integration with equal steps). Each SQP iteration
+costs one Jacobian and usually one plain simulation (the line search's trial point); see
+docs/constraints.md for the timings against the augmented Lagrangian and CasADi + IPOPT.
 """
 
 from __future__ import annotations
+
+import functools
 
 import diffrax
 import jax
@@ -28,7 +31,28 @@ from ._simulation import _SOLVERS, SimulationSettings, frame_initial_angle
 from ._sqp import SQPResult, SQPSettings, sqp
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 
-__all__ = ["frame_end_forward", "solve_zero_residual"]
+__all__ = ["JACOBIANS", "frame_end_forward", "frame_end_transition", "solve_zero_residual"]
+
+#: How `solve_zero_residual` takes the constraint's Jacobian.
+JACOBIANS = ("transition", "forward")
+
+
+def _fixed_steps(field, y0, duration, settings: SimulationSettings, saveat):
+    """`settings.fixed_steps` equal steps of `settings.solver` over $[0, T]$, with diffrax's
+    `ForwardMode` adjoint (forward-differentiable; cheap to compile), `throw=False`."""
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        _SOLVERS[settings.solver](),
+        t0=0.0,
+        t1=duration,
+        dt0=duration / settings.fixed_steps,
+        y0=y0,
+        saveat=saveat,
+        stepsize_controller=diffrax.ConstantStepSize(),
+        max_steps=settings.fixed_steps + 1,
+        adjoint=diffrax.ForwardMode(),
+        throw=False,
+    )
 
 
 def frame_end_forward(
@@ -51,20 +75,89 @@ def frame_end_forward(
 
     phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     duration = motion.duration
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        _SOLVERS[settings.solver](),
-        t0=0.0,
-        t1=duration,
-        dt0=duration / settings.fixed_steps,
-        y0=(phi0, jnp.zeros_like(phi0)),
-        saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.ConstantStepSize(),
-        max_steps=settings.fixed_steps + 1,
-        adjoint=diffrax.ForwardMode(),
-        throw=False,
+    sol = _fixed_steps(
+        field, (phi0, jnp.zeros_like(phi0)), duration, settings, diffrax.SaveAt(t1=True)
     )
     return sol.ys[0][-1], sol.ys[1][-1], sol.result == diffrax.RESULTS.successful
+
+
+def _transition_solve(free, params, manoeuvre, space, frame_start, settings, order):
+    """(phi, phi_dot) at the Gauss nodes and at T, the transition matrix Phi(t, 0) there, and
+    the nodes and weights."""
+    motion = space.motion(free, manoeuvre)
+    duration = manoeuvre.duration
+    nodes, weights, _ = motion.on_quadrature(order, max_derivative=0)
+    curve = motion.piecewise()
+    slope = jax.grad(frame_acceleration, argnums=1)
+
+    def field(t, y, args):
+        phi, phi_dot, transition = y
+        torque = boom_torque(params, curve(t, 0), curve(t, 2))
+        s = slope(params, phi, torque)
+        row = transition[1]
+        return phi_dot, frame_acceleration(params, phi, torque), jnp.stack([row, s * transition[0]])
+
+    phi0 = frame_initial_angle(params, motion(0.0), frame_start)
+    saveat = diffrax.SaveAt(ts=jnp.append(nodes, duration))
+    y0 = (phi0, jnp.zeros_like(phi0), jnp.eye(2, dtype=phi0.dtype))
+    sol = _fixed_steps(field, y0, duration, settings, saveat)
+    nan = jnp.where(sol.result == diffrax.RESULTS.successful, 0.0, jnp.nan)
+    phi, phi_dot, transition = (y + nan for y in sol.ys)
+    return phi, phi_dot, transition, nodes, weights
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4, 5, 6))
+def frame_end_transition(free, params, manoeuvre, space, frame_start, settings, order=16):
+    """$(\\varphi(T), \\dot\\varphi(T))$ of (2b) for the motion `space.motion(free, manoeuvre)`
+    from rest at `frame_start` (NaN if diffrax failed), with `settings.fixed_steps` equal
+    steps, differentiable with respect to `free` **only** (pass `params` and `manoeuvre`
+    under `stop_gradient`), by the transition matrix instead of forward or reverse mode
+    through the solver.
+
+    The tangent equation of (2b), $\\delta\\dot y = A(t)\\,\\delta y + b(t)\\,\\delta M(t)$ with
+    $A = \\begin{bmatrix}0 & 1\\\\ \\partial a/\\partial\\varphi & 0\\end{bmatrix}$,
+    $b = (0, \\partial a/\\partial M)$ ($a$ the frame's acceleration, `frame_acceleration`)
+    and $\\delta y(0) = 0$ (the start is fixed), has the solution
+    $$\\delta y(T) = \\Phi(T)\\int_0^T \\Phi(t)^{-1} b(t)\\,\\delta M(t)\\,dt,
+    \\qquad \\dot\\Phi = A\\Phi,\\ \\Phi(0) = I$$
+    ($\\det\\Phi = 1$ since $A$ is traceless, so $\\Phi^{-1}$ is explicit). $\\Phi$ (four more
+    states) is integrated with the frame and read by Dopri8's dense output at the composite
+    Gauss-Legendre nodes of `order` points on each knot interval, where $\\delta M$ (eq. 4)
+    is the spline's own tangent: one integration gives the whole $2 \\times n$ Jacobian,
+    whatever $n$, where forward mode pushes $n$ tangents through every step. $\\delta M$ is
+    smooth on each knot interval and $\\Phi$ turns by a fraction of a frame period there
+    in the spaces jboom uses (3 intervals per period by default), which the 16-point rule
+    integrates to round-off. Measured against `jax.jacfwd` through `frame_end_forward`:
+    2e-11 (T = 1 s, 60 control points) and 3e-11 (T = 3 s, 200) relative; tested against
+    the DOP853 variational equations (tests/test_sqp.py)."""
+    phi, phi_dot, *_ = _transition_solve(
+        free, params, manoeuvre, space, frame_start, settings, order
+    )
+    return phi[-1], phi_dot[-1]
+
+
+@frame_end_transition.defjvp
+def _frame_end_transition_jvp(space, frame_start, settings, order, primals, tangents):
+    free, params, manoeuvre = primals
+    d_free = tangents[0]
+    phi, phi_dot, transition, nodes, weights = _transition_solve(
+        free, params, manoeuvre, space, frame_start, settings, order
+    )
+
+    def torque(x):
+        motion = space.motion(x, manoeuvre)
+        return boom_torque(params, motion(nodes, 0), motion(nodes, 2))
+
+    torque_q, d_torque = jax.jvp(torque, (free,), (d_free,))
+    gain = jax.vmap(jax.grad(frame_acceleration, argnums=2), in_axes=(None, 0, 0))(
+        params, phi[:-1], torque_q
+    )
+    t = transition[:-1]
+    # Phi^{-1} b with det Phi = 1: b = (0, gain).
+    inverse_b = jnp.stack([-t[:, 0, 1] * gain, t[:, 0, 0] * gain], axis=-1)
+    integral = manoeuvre.duration * jnp.sum((weights * d_torque)[:, None] * inverse_b, axis=0)
+    d_end = transition[-1] @ integral
+    return (phi[-1], phi_dot[-1]), (d_end[0], d_end[1])
 
 
 def solve_zero_residual(
@@ -76,11 +169,15 @@ def solve_zero_residual(
     simulation: SimulationSettings,
     settings: SQPSettings = SQPSettings(),
     initial_free=None,
+    jacobian: str = "transition",
 ) -> tuple[jax.Array, SQPResult]:
     """Minimise `criterion.loss` (+ the space's scale penalty) over the free control points
     subject to the zero-residual condition, by `jboom._sqp.sqp` with the criterion's exact
-    Hessian and the forward-mode constraint Jacobian. Pure (jit/vmap-friendly), no checks:
-    the criterion must not need a simulation (`criterion.needs_simulation`).
+    Hessian. The constraint's Jacobian: `jacobian="transition"` (default,
+    `frame_end_transition`) or `"forward"` (`jax.jacfwd` through `frame_end_forward`); the
+    constraint itself (the line search's trial points) always by `frame_end_forward`. Pure
+    (jit/vmap-friendly), no checks: the criterion must not need a simulation
+    (`criterion.needs_simulation`).
 
     **Returns:** the optimal free control points and the `SQPResult` (its `value` is the loss,
     its `violation` $\\lVert c\\rVert_2 = A_{res}/d$).
@@ -103,5 +200,13 @@ def solve_zero_residual(
         c = residual_constraint(params, motion(manoeuvre.duration), phi, phi_dot)
         return c + jnp.where(ok, 0.0, jnp.nan)
 
-    result = sqp(loss, constraint, x0, settings)
+    def transition_constraint(free):
+        motion = motion_of(free)
+        phi, phi_dot = frame_end_transition(free, params, manoeuvre, space, frame_start, simulation)
+        return residual_constraint(params, motion(manoeuvre.duration), phi, phi_dot)
+
+    if jacobian not in JACOBIANS:
+        raise ParameterError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}.")
+    jac = jax.jacfwd(transition_constraint if jacobian == "transition" else constraint)
+    result = sqp(loss, constraint, x0, settings, jacobian=jac)
     return result.x, result

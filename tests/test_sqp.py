@@ -12,8 +12,9 @@ import scipy.optimize
 from test_constraints import Reference
 
 import jboom
+from jboom._constraints import residual_constraint
 from jboom._sqp import SQPSettings, sqp
-from jboom._zero_residual import frame_end_forward, solve_zero_residual
+from jboom._zero_residual import frame_end_forward, frame_end_transition, solve_zero_residual
 
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
 
@@ -121,8 +122,11 @@ def _steps(params, duration, space):
 
 
 @pytest.mark.slow
-def test_forward_jacobian_matches_dop853():
-    """The forward-mode constraint Jacobian against the DOP853 variational equations."""
+@pytest.mark.parametrize("jacobian", ["forward", "transition"])
+def test_constraint_jacobian_matches_dop853(jacobian):
+    """The constraint and its Jacobian, by forward mode and by the transition matrix, against
+    the DOP853 variational equations (soft base, 8.7 Hz: 0.58 frame periods per knot
+    interval, the coarsest resolution of these tests)."""
     params = jboom.BoomParameters(stiffness=1e5)
     manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
     space = jboom.SplineSpace(n_control=20)
@@ -131,8 +135,13 @@ def test_forward_jacobian_matches_dop853():
 
     def constraint(free):
         motion = space.motion(free, manoeuvre)
-        phi, phi_dot, _ = frame_end_forward(params, motion, "equilibrium", settings)
-        return jboom._constraints.residual_constraint(params, motion(1.0), phi, phi_dot)
+        if jacobian == "forward":
+            phi, phi_dot, _ = frame_end_forward(params, motion, "equilibrium", settings)
+        else:
+            phi, phi_dot = frame_end_transition(
+                free, params, manoeuvre, space, "equilibrium", settings
+            )
+        return residual_constraint(params, motion(1.0), phi, phi_dot)
 
     x = np.asarray(space.free_part(space.initial_coefficients(A0, AT)))
     x = x + 0.01 * np.sin(np.arange(space.n_free))

@@ -172,7 +172,8 @@ def sqp(
     - `jacobian`: function of `x` giving the `(m, n)` constraint Jacobian (default
       `jax.jacfwd(constraint)`).
 
-    **Returns:** an `SQPResult`. Works under `jit`.
+    **Returns:** an `SQPResult`. Works under `jit` (and, by construction, `vmap`: each lane
+    has its own status and stops changing when done; tested on an analytic problem).
     """
     x0 = jnp.asarray(x0)
     hessian = jax.hessian(fun) if hessian is None else hessian
@@ -253,7 +254,10 @@ def sqp(
         it = s.it + 1
         status = status_of(new, it)
         status = jnp.where(ok | (status == Status.CONVERGED), status, Status.STALLED)
-        return _State(new, correction, mu, it, s.evaluations + evaluations, status)
+        out = _State(new, correction, mu, it, s.evaluations + evaluations, status)
+        # Under vmap the loop runs until every lane is done: finished lanes stop changing.
+        finished = s.status >= 0
+        return jax.tree.map(lambda old, updated: jnp.where(finished, old, updated), s, out)
 
     n = x0.shape[0]
     correction0 = jnp.zeros((n, n), x0.dtype)

@@ -101,26 +101,32 @@ def _cli_once(env, *extra):
 
 def bench_cli(repeats):
     """Wall time of fresh `jboom optimize --json` processes (imports, compilation, figures):
-    with no compilation cache, with an empty cache (the first run ever), and with the cache
-    that run left (every later run)."""
-    rows = {}
+    with no compilation cache, with an empty cache (the first run ever on a machine: a new
+    cache folder for each repetition), and with the cache such a run left (every later run)."""
+
+    def summary(runs):
+        return {
+            "median_s": statistics.median(r[0] for r in runs),
+            "runs_s": [r[0] for r in runs],
+            "rms_torque": runs[-1][1],
+        }
+
+    def timed(env, extra, n):
+        return summary([_cli_once(env, *extra) for _ in range(n)])
+
+    base = dict(os.environ)
+    base.pop("JBOOM_NO_CACHE", None)
+    rows = {"no compilation cache": timed(dict(base, JBOOM_NO_CACHE="1"), [], repeats)}
+    first = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as cache:
+            first.append(_cli_once(dict(base, JBOOM_CACHE_DIR=cache)))
+    rows["first run, empty cache"] = summary(first)
     with tempfile.TemporaryDirectory() as cache:
-        base = dict(os.environ, JBOOM_CACHE_DIR=cache)
-        base.pop("JBOOM_NO_CACHE", None)
-        no_cache = dict(base, JBOOM_NO_CACHE="1")
-        plans = [
-            ("no compilation cache", no_cache, [], repeats),
-            ("first run, empty cache", base, [], 1),
-            ("repeated run, warm cache", base, [], repeats),
-            ("repeated run, warm cache, --no-plots", base, ["--no-plots"], repeats),
-        ]
-        for label, env, extra, n in plans:
-            runs = [_cli_once(env, *extra) for _ in range(n)]
-            rows[label] = {
-                "median_s": statistics.median(r[0] for r in runs),
-                "runs_s": [r[0] for r in runs],
-                "rms_torque": runs[-1][1],
-            }
+        warm = dict(base, JBOOM_CACHE_DIR=cache)
+        _cli_once(warm)  # fills the cache
+        rows["repeated run, warm cache"] = timed(warm, [], repeats)
+        rows["repeated run, warm cache, --no-plots"] = timed(warm, ["--no-plots"], repeats)
     return rows
 
 
@@ -136,6 +142,7 @@ def machine():
         "optax": md.version("optax"),
         "scipy": md.version("scipy"),
         "backend": jax.default_backend(),
+        "load_average_1min": os.getloadavg()[0],
     }
 
 
@@ -146,7 +153,8 @@ def markdown(report) -> str:
         f"Measured by `python experiments/benchmark_optimize.py --docs` on {m['cpu_count']} "
         f"CPU cores ({m['processor']}), Python {m['python']}, jax {m['jax']}, "
         f"diffrax {m['diffrax']}, optax {m['optax']}, scipy {m['scipy']}, backend "
-        f"{m['backend']}; git {report['provenance']['git_revision']}.",
+        f"{m['backend']}; git {report['provenance']['git_revision']}; load average "
+        f"{m['load_average_1min']:.1f} at the start (other jobs on the machine inflate times).",
         "",
         "| case | jboom compiled | paper's method (solve_bvp, tol "
         f"{BVP_TOL:g}) | ratio bvp/jboom | jboom rel. error | bvp rel. error | iterations |",

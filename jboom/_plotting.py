@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 
-__all__ = ["figure_png", "overview_figure", "pyplot"]
+__all__ = ["figure_png", "overview_figure", "pyplot", "warm_up"]
 
 
 def pyplot():
@@ -17,6 +17,21 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def warm_up() -> None:
+    """Import matplotlib and render a tiny throwaway figure (loads the fonts and the Agg
+    renderer), so that a later figure costs only its own drawing. The CLI runs this in a
+    thread while XLA compiles; it uses no pyplot state (an object-oriented `Figure`)."""
+    pyplot()
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(3.0, 2.5))
+    ax = fig.subplots()
+    ax.semilogy([1.0, 2.0], [1.0, 10.0], marker="o")
+    ax.set_xlabel("time t (s) α φ ψ")
+    fig.suptitle("jboom")
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
 
 
 def figure_png(fig, dpi: int = 110) -> bytes:

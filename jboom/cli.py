@@ -60,6 +60,23 @@ _MODEL_OPTIONS = (
 _CYLINDER_DEFAULTS = {"frame_start": "equilibrium", "n_control": None}
 
 
+def _quick_compile_flags() -> list[str]:
+    """XLA flags for programs that run once: the CPU backend's LLVM optimisation level 0, and
+    (on jaxlib 0.10, where it was measured) XLA's classic loop emitters instead of its newer
+    fusion emitters, which compile several times slower. An unknown flag aborts XLA, so the
+    second is set only for the jaxlib versions known to have it."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    flags = ["--xla_backend_optimization_level=0"]
+    try:
+        jaxlib = tuple(int(part) for part in version("jaxlib").split(".")[:2])
+    except (PackageNotFoundError, ValueError):
+        return flags
+    if jaxlib == (0, 10):
+        flags.append("--xla_cpu_use_fusion_emitters=false")
+    return flags
+
+
 def _configure_jax(quick_compile: bool = False) -> None:
     """Configure JAX for the command line, before jboom's modules import it.
 
@@ -70,18 +87,21 @@ def _configure_jax(quick_compile: bool = False) -> None:
       checks are host callbacks unless `EQX_ON_ERROR=nan`: the CLI sets that (unless the
       environment already chooses), which turns a failed internal check into NaNs, and every
       result is checked for finiteness and solver success before it is written.
-    - `quick_compile` (`jboom optimize`): XLA's CPU backend at optimisation level 0 (unless
-      `XLA_FLAGS` already sets one, or JAX was imported before this call, e.g. by a test).
-      Such a command runs each of its programs once, in milliseconds, after seconds of
-      compilation: level 0 compiles the optimiser about 40 % faster and makes its run about
-      1.5x slower (0.4 to 0.6 ms); results agree with the default level to round-off (7e-16
-      relative in the RMS torque). `jboom sweep`, whose programs run long, keeps the default.
+    - `quick_compile` (`jboom optimize`): XLA flags that trade run time for compile time
+      (`_quick_compile_flags`), unless JAX was imported before this call (e.g. by a test) or
+      `XLA_FLAGS` already sets them. Such a command runs each of its programs once, in
+      milliseconds, after seconds of compilation. Measured on this project's 2-core CPU (jax
+      0.10.2): the optimiser compiles in 0.34 s instead of 1.44 s and the simulation in 0.59 s
+      instead of 1.99 s, their runs take 0.47 ms and 5.2 ms instead of 0.50 ms and 4.8 ms, and
+      the results agree to round-off (6e-16 relative in the RMS torque). `jboom sweep`, whose
+      programs run long, keeps XLA's defaults.
     """
     if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):
         os.environ.setdefault("EQX_ON_ERROR", "nan")
     flags = os.environ.get("XLA_FLAGS", "")
-    if quick_compile and "jax" not in sys.modules and "optimization_level" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_optimization_level=0".strip()
+    if quick_compile and "jax" not in sys.modules:
+        extra = [f for f in _quick_compile_flags() if f.split("=")[0] not in flags]
+        os.environ["XLA_FLAGS"] = " ".join([flags, *extra]).strip()
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -90,12 +110,6 @@ def _configure_jax(quick_compile: bool = False) -> None:
         jax.config.update("jax_compilation_cache_dir", cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-
-
-def _import_pyplot() -> None:
-    from ._plotting import pyplot
-
-    pyplot()
 
 
 def _parse_weights(values) -> dict:
@@ -223,8 +237,11 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         from ._provenance import provenance
         from ._runs import run_optimize
 
-        if not no_plots:  # import matplotlib while XLA compiles (it releases the GIL)
-            threading.Thread(target=_import_pyplot, daemon=True).start()
+        if not no_plots:  # ready matplotlib while XLA compiles (it releases the GIL)
+            from ._plotting import warm_up
+
+            plots_ready = threading.Thread(target=warm_up, daemon=True)
+            plots_ready.start()
         run = run_optimize(config)
         arrays = run.arrays()
         files = {
@@ -236,6 +253,7 @@ def optimize(ctx, config_file, out, as_json, no_plots, **options):
         if not no_plots:
             from ._plotting import figure_png, overview_figure
 
+            plots_ready.join()
             name = run.summary["criterion_name"].replace("_", " ")
             title = (
                 f"{name} optimum: {config.alpha_start:g}° → {config.alpha_end:g}° in "

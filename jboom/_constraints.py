@@ -55,6 +55,7 @@ from ._trajectory import BoomMotion, Manoeuvre
 from ._validation import concrete_or_none
 
 __all__ = [
+    "CONSTRAINED_METHODS",
     "ConstraintViolation",
     "MOTION_CONSTRAINED",
     "MotionConstraints",
@@ -75,6 +76,11 @@ MOTION_CONSTRAINED = ConstrainedSettings(
     ctol=1e-9,
     max_outer=30,
 )
+
+
+#: Solvers of a constrained motion: the augmented Lagrangian (`jboom._constrained`, any
+#: constraints) and SQP (`jboom._zero_residual`, the zero-residual condition alone).
+CONSTRAINED_METHODS = ("augmented_lagrangian", "sqp")
 
 
 def _bound(name, value, unit):
@@ -104,7 +110,12 @@ class MotionConstraints(eqx.Module):
       (`jboom.fixed_steps_for`), which make the constraint a smooth function of the motion;
       inside `solve_motion`, `None` means the adaptive default `SimulationSettings()`.
     - `solver` (static): the `ConstrainedSettings` of the augmented Lagrangian
-      (default `MOTION_CONSTRAINED`).
+      (default `MOTION_CONSTRAINED`); its `ctol` is also the SQP's.
+    - `method` (static): `"augmented_lagrangian"` (default) or `"sqp"`: Newton-KKT steps with
+      the criterion's exact Hessian and the constraint's Jacobian by the frame's transition
+      matrix (`jboom._zero_residual`, `jboom._sqp`; 17-30 times faster, see
+      docs/constraints.md). SQP takes the zero-residual condition alone (no bounds) and a
+      criterion that needs no simulation.
     """
 
     zero_residual: bool = eqx.field(static=True)
@@ -115,6 +126,7 @@ class MotionConstraints(eqx.Module):
     fine_tolerance: float = eqx.field(static=True)
     simulation: SimulationSettings | None = eqx.field(static=True)
     solver: ConstrainedSettings = eqx.field(static=True)
+    method: str = eqx.field(static=True)
 
     def __init__(
         self,
@@ -127,6 +139,7 @@ class MotionConstraints(eqx.Module):
         fine_tolerance: float = 1e-3,
         simulation: SimulationSettings | None = None,
         solver: ConstrainedSettings = MOTION_CONSTRAINED,
+        method: str = "augmented_lagrangian",
     ):
         self.zero_residual = zero_residual
         self.max_speed = _bound("max_speed", max_speed, "rad/s")
@@ -136,6 +149,7 @@ class MotionConstraints(eqx.Module):
         self.fine_tolerance = fine_tolerance
         self.simulation = simulation
         self.solver = solver
+        self.method = method
 
     def __check_init__(self):
         if not (isinstance(self.n_grid, int) and self.n_grid >= 2):
@@ -152,6 +166,16 @@ class MotionConstraints(eqx.Module):
             )
         if not isinstance(self.solver, ConstrainedSettings):
             raise ParameterError(f"solver must be a ConstrainedSettings, got {self.solver!r}.")
+        if self.method not in CONSTRAINED_METHODS:
+            raise ParameterError(
+                f"method must be one of {CONSTRAINED_METHODS}, got {self.method!r}."
+            )
+        if self.method == "sqp" and (self.bounds or not self.zero_residual):
+            raise ParameterError(
+                "method='sqp' solves the zero-residual condition alone: set "
+                "zero_residual=True and no max_speed/max_torque/max_rod_force, or use "
+                "method='augmented_lagrangian' for bounds."
+            )
 
     @property
     def bounds(self) -> dict:

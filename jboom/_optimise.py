@@ -41,7 +41,9 @@ from ._errors import OptimisationError, ParameterError
 from ._minimise import MinimiseSettings, Status, minimise
 from ._parameters import BoomParameters
 from ._simulation import SimulationSettings, fixed_steps_for
+from ._sqp import SQPSettings
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
+from ._zero_residual import solve_zero_residual
 
 __all__ = ["OptimisationResult", "optimise_motion", "solve_constrained_motion", "solve_motion"]
 
@@ -203,6 +205,10 @@ def solve_constrained_motion(
     the envelope theorem instead: $\\partial_\\theta(f + \\lambda^\\top c)$ at the optimum).
     """
     simulation = constraints.simulation or SimulationSettings()
+    if constraints.method == "sqp":
+        return _solve_sqp(
+            params, manoeuvre, space, criterion, constraints, frame_start, initial_free
+        )
     if initial_free is None:
         initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
         initial_free = space.free_part(initial)
@@ -300,6 +306,51 @@ def solve_constrained_motion(
     )
 
 
+def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, initial_free):
+    """`solve_constrained_motion` for `method="sqp"` (the zero-residual condition alone, by
+    `jboom._zero_residual.solve_zero_residual`; `constraints.simulation` must have
+    `fixed_steps`, as `optimise_motion` sets)."""
+    settings = SQPSettings(ctol=constraints.solver.ctol, gtol=constraints.solver.inner.gtol)
+    params, manoeuvre = jax.lax.stop_gradient((params, manoeuvre))
+    free, out = solve_zero_residual(
+        params,
+        manoeuvre,
+        space,
+        criterion,
+        frame_start,
+        constraints.simulation,
+        settings,
+        initial_free,
+    )
+    motion = space.motion(free, manoeuvre)
+    d = params.static_moment / params.frame_spring_stiffness
+    zero, nan = jnp.zeros((), free.dtype), jnp.full((), jnp.nan, free.dtype)
+    violation = ConstraintViolation(
+        residual_amplitude=out.violation * d,
+        residual_relative=out.violation,
+        speed=zero,
+        torque=zero,
+        rod_force=zero,
+        speed_fine=nan,
+        torque_fine=nan,
+        rod_force_fine=nan,
+        scaled=out.violation,
+    )
+    value = criterion.from_loss(params, criterion.loss(params, motion))
+    return OptimisationResult(
+        motion=motion,
+        criterion=value,
+        status=out.status,
+        iterations=out.iterations,
+        decrement=out.decrement,
+        history=jnp.reshape(value, (1,)),
+        decrement_history=jnp.reshape(out.decrement, (1,)),
+        violation=violation,
+        outer_iterations=out.iterations,
+        multipliers=out.multipliers,
+    )
+
+
 _solve_motion_jit = eqx.filter_jit(solve_motion)
 
 
@@ -358,6 +409,11 @@ def optimise_motion(
         )
     if constraints is not None and constraints.any:
         check_feasible(params, manoeuvre, constraints)
+        if constraints.method == "sqp" and getattr(criterion, "needs_simulation", False):
+            raise ParameterError(
+                "constraints with method='sqp' need a criterion without a simulated term "
+                f"(its exact Hessian), got {criterion!r}; use method='augmented_lagrangian'."
+            )
     if constraints is not None and constraints.any and constraints.simulation is None:
         # Steps aligned with the knots (a whole number per knot interval): the torque's
         # higher derivatives jump there, which costs a step that straddles a knot its order.

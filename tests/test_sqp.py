@@ -2,7 +2,7 @@
 zero-residual boom problem solved by it (`jboom._zero_residual`) against the augmented
 Lagrangian and independent references: scipy's SLSQP with DOP853 variational equations
 (`test_constraints.Reference`) and the converged CasADi + IPOPT optimum
-(docs/cylinder-mode.md)."""
+(docs/cylinder-mode.md). The boom optima are `heavy` (minutes: they compile both solvers)."""
 
 import jax
 import jax.numpy as jnp
@@ -74,6 +74,25 @@ def test_curved_constraints_match_slsqp():
     assert float(out.violation) <= 1e-9
     np.testing.assert_allclose(out.x, ref.x, rtol=1e-6)
     np.testing.assert_allclose(out.value, ref.fun, rtol=1e-10)
+
+
+def test_vmap_lanes_match_single_solves():
+    """Two starting points batched: each lane converges to its own solve's point (a finished
+    lane stops changing while the other iterates)."""
+
+    def f(x):
+        return (x[0] - 2) ** 2 + 2 * (x[1] + 1) ** 2 + x[0] * x[1]
+
+    def c(x):
+        return jnp.stack([x[0] ** 2 + x[1] - 1])
+
+    starts = jnp.asarray([[0.0, 0.0], [3.0, -4.0]])
+    batched = jax.jit(jax.vmap(lambda x0: sqp(f, c, x0)))(starts)
+    for lane, x0 in enumerate(starts):
+        single = sqp(f, c, x0)
+        assert int(batched.status[lane]) == jboom.Status.CONVERGED
+        assert int(batched.iterations[lane]) == int(single.iterations)
+        np.testing.assert_allclose(batched.x[lane], single.x, rtol=1e-12)
 
 
 def test_iteration_cap_reports_status_and_violation():
@@ -177,7 +196,7 @@ def _both(params, duration, n_control):
     return ours, float(value), al
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_zero_residual_paper_values_match_al_and_casadi():
     """Paper values, T = 1 s, 60 control points: the SQP optimum equals the augmented
     Lagrangian's and the converged CasADi + IPOPT optimum of the continuous problem
@@ -189,7 +208,7 @@ def test_zero_residual_paper_values_match_al_and_casadi():
     np.testing.assert_allclose(value, 50442.1220823, rtol=1e-7)
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_zero_residual_soft_base_matches_al_and_slsqp():
     """Soft base c = 1e5, T = 1 s, 20 control points, where the end condition binds (+0.60 %
     over the unconstrained optimum): the SQP optimum equals the augmented Lagrangian's and
@@ -204,3 +223,65 @@ def test_zero_residual_soft_base_matches_al_and_slsqp():
     np.testing.assert_allclose(value, 50746.765758148, rtol=1e-7)
     ref = Reference(1e5, 1.0, "equilibrium")
     assert ref.residual_amplitude(np.asarray(ours.x)) <= 1e-9
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"zero_residual": True, "method": "newton"}, "method must be one of"),
+        ({"zero_residual": False, "method": "sqp"}, "zero-residual condition alone"),
+        ({"zero_residual": True, "max_speed": 1.0, "method": "sqp"}, "use method='augmented"),
+    ],
+)
+def test_sqp_method_bad_input_is_a_parameter_error(kwargs, message):
+    with pytest.raises(jboom.ParameterError, match=message):
+        jboom.MotionConstraints(**kwargs)
+
+
+def test_sqp_method_refuses_a_simulated_criterion():
+    criterion = jboom.WeightedCriterion(
+        {"torque": 1.0, "deflection": 1.0}, frame_start="equilibrium"
+    )
+    constraints = jboom.MotionConstraints(zero_residual=True, method="sqp")
+    with pytest.raises(jboom.ParameterError, match="without a simulated term"):
+        jboom.optimise_motion(criterion=criterion, constraints=constraints)
+
+
+@pytest.mark.heavy
+def test_optimise_motion_with_sqp_matches_slsqp():
+    """The public route, `MotionConstraints(method="sqp")`: soft base, T = 1 s, 20 control
+    points, against the SLSQP + DOP853 reference on the same spline (docs/constraints.md)."""
+    params = jboom.BoomParameters(stiffness=1e5)
+    out = jboom.optimise_motion(
+        params,
+        jboom.Manoeuvre(A0, AT, 1.0),
+        jboom.SplineSpace(n_control=20),
+        constraints=jboom.MotionConstraints(zero_residual=True, method="sqp"),
+        frame_start="equilibrium",
+    )
+    assert out.converged
+    np.testing.assert_allclose(float(out.criterion), 50746.765758148, rtol=1e-7)
+    assert float(out.violation.residual_relative) <= 1e-9
+    ref = Reference(1e5, 1.0, "equilibrium")
+    free = jboom.SplineSpace(n_control=20).free_part(out.motion.coefficients)
+    assert ref.residual_amplitude(np.asarray(free)) <= 1e-9
+
+
+@pytest.mark.heavy
+def test_benchmark_zero_residual_smoke(tmp_path):
+    """experiments/benchmark_zero_residual.py end to end in SMOKE mode (it compiles both
+    jboom solvers: a minute or two on two cores)."""
+    pytest.importorskip("casadi")
+    import json
+
+    from test_experiments import _run
+
+    out = tmp_path / "bench"
+    _run("benchmark_zero_residual.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "benchmark.json").read_text())
+    case = report["cases"][0]["jboom"]
+    for name in ("sqp", "sqp_forward", "al"):
+        assert case[name]["status"] == jboom.Status.CONVERGED
+        assert case[name]["violation"] <= 1e-9
+    assert abs(case["sqp_minus_al_relative"]) <= 1e-7
+    assert [g["n_intervals"] for g in report["cases"][0]["casadi"]] == [50, 100]

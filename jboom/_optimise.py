@@ -11,7 +11,11 @@ criterion's loss is minimised subject to the scaled constraints by the augmented
 `jboom._constrained`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
 simulation-free part plus the penalty's Gauss-Newton term. The result reports the remaining
 violation; `optimise_motion` raises `OptimisationError` rather than return a motion that
-violates its constraints beyond the tolerance.
+violates its constraints beyond the tolerance. With `MotionConstraints(method="sqp")` (the
+zero-residual condition alone, a criterion without simulated terms) the problem is solved by
+SQP instead (`jboom._zero_residual`: Newton-KKT steps with the criterion's exact Hessian and
+the constraint's Jacobian from the frame's transition matrix; 17-30 times faster,
+docs/constraints.md).
 """
 
 from __future__ import annotations
@@ -63,6 +67,8 @@ class OptimisationResult(eqx.Module):
     - `outer_iterations`, `multipliers`: for a constrained solve, the augmented Lagrangian's
       outer iterations and final multipliers (of the scaled constraints); else `None`.
 
+    With `method="sqp"`, `iterations` and `outer_iterations` are the SQP iterations and
+    `decrement` its final reduced Newton decrement.
     For a constrained solve `iterations` counts all inner L-BFGS iterations, `decrement` is
     NaN (the augmented Lagrangian's measure is the violation), and `history` holds only the
     final criterion.

@@ -56,6 +56,9 @@ _EXPORTS = {
     "MinimiseSettings": "_minimise",
     "Status": "_minimise",
     "minimise": "_minimise",
+    "SQPResult": "_sqp",
+    "SQPSettings": "_sqp",
+    "sqp": "_sqp",
     "OptimisationResult": "_optimise",
     "optimise_motion": "_optimise",
     "solve_constrained_motion": "_optimise",
@@ -172,6 +175,9 @@ if TYPE_CHECKING:
     from ._simulation import frame_measures as frame_measures
     from ._simulation import integrate_frame as integrate_frame
     from ._simulation import simulate as simulate
+    from ._sqp import SQPResult as SQPResult
+    from ._sqp import SQPSettings as SQPSettings
+    from ._sqp import sqp as sqp
     from ._sweep import FrameSettings as FrameSettings
     from ._sweep import PointResult as PointResult
     from ._sweep import broadcast_batch as broadcast_batch

@@ -189,10 +189,16 @@ def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
     )
 
 
+def _stage_evaluator(motion):
+    """What the vector field evaluates at every solver stage: a `BoomMotion`'s
+    piecewise-polynomial form (a small program, quick to compile and to run), or the motion
+    itself for any other motion (e.g. the baselines' `ShapedMotion`)."""
+    return motion.piecewise() if isinstance(motion, BoomMotion) else motion
+
+
 def _boom_torque_fn(params: BoomParameters, motion: BoomMotion):
-    """$M(t)$ of eq. (4) along `motion`, evaluated through its piecewise-polynomial form (at
-    every solver stage: a small program, quick to compile and to run)."""
-    curve = motion.piecewise()
+    """$M(t)$ of eq. (4) along `motion` (see `_stage_evaluator`)."""
+    curve = _stage_evaluator(motion)
 
     def torque_fn(t):
         return boom_torque(params, curve(t, 0), curve(t, 2))
@@ -309,7 +315,7 @@ def frame_measures(
     admissible stiffness that is not close to the stability limit).
     """
     duration = motion.duration
-    curve = motion.piecewise()  # cheap evaluation at every stage (see `_boom_torque_fn`)
+    curve = _stage_evaluator(motion)
 
     def field(t, y, params):
         phi, phi_dot, _, _ = y

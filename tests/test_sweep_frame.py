@@ -116,7 +116,8 @@ SHARDED = textwrap.dedent(
 
 def test_sharded_over_four_devices_matches_one_device(batched):
     """3 lanes, padded to 4, over 4 host devices (in a subprocess): the same as on one."""
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4"
+    env = dict(os.environ, XLA_FLAGS=flags.strip())  # keep the compile flags of conftest.py
     run = subprocess.run(
         [sys.executable, "-c", SHARDED],
         input=json.dumps(STIFFNESS.tolist()),

@@ -32,7 +32,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, write_directory  # noqa: E402
+from jboom._io import json_bytes, replace_marked_section, write_directory  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
 from jboom._transcription import solve_transcription  # noqa: E402
 
@@ -182,11 +182,8 @@ def main(argv=None):
     table = markdown(report)
     write_directory(args.out, {"benchmark.json": json_bytes(report), "table.md": table.encode()})
     if args.docs:
-        path = Path(__file__).resolve().parent.parent / "docs" / "cylinder-mode.md"
-        text = path.read_text()
-        head, rest = text.split(BEGIN)
-        _, tail = rest.split(END)
-        path.write_text(head + table + tail)
+        docs = Path(__file__).resolve().parent.parent / "docs"
+        replace_marked_section(docs / "cylinder-mode.md", BEGIN, END, table)
     print(table)
     return report
 

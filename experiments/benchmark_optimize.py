@@ -30,7 +30,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, write_directory  # noqa: E402
+from jboom._io import json_bytes, replace_marked_section, write_directory  # noqa: E402
 from jboom._optimise import solve_motion  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
 from jboom._reference import solve_rms_torque_bvp  # noqa: E402
@@ -201,11 +201,8 @@ def main(argv=None):
     table = markdown(report)
     write_directory(args.out, {"benchmark.json": json_bytes(report), "table.md": table.encode()})
     if args.docs:
-        path = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
-        text = path.read_text()
-        head, rest = text.split(BEGIN)
-        _, tail = rest.split(END)
-        path.write_text(head + table + tail)
+        docs = Path(__file__).resolve().parent.parent / "docs"
+        replace_marked_section(docs / "performance.md", BEGIN, END, table)
     print(table)
     return report
 

@@ -11,7 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["json_bytes", "npz_bytes", "write_directory", "write_experiment"]
+__all__ = [
+    "json_bytes",
+    "npz_bytes",
+    "replace_marked_section",
+    "write_directory",
+    "write_experiment",
+]
 
 
 def _default(value):
@@ -90,3 +96,18 @@ def write_experiment(
         for name in figures:
             shutil.copyfile(out / name, docs_figures / name)
     return out
+
+
+def replace_marked_section(path, begin: str, end: str, text: str) -> None:
+    """Replace the part of the text file `path` from the marker `begin` to the marker `end`
+    (both included) by `text` (which should hold both markers again), atomically. Benchmarks
+    use it to rewrite their tables in the docs."""
+    path = Path(path)
+    content = path.read_text()
+    if content.count(begin) != 1 or content.count(end) != 1:
+        raise ValueError(f"{path} must hold exactly one {begin!r} and one {end!r}")
+    head, rest = content.split(begin)
+    _, tail = rest.split(end)
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(head + text + tail)
+    os.replace(partial, path)

@@ -115,7 +115,7 @@ class Reference:
                     "jac": lambda x: self.constraint(x)[1],
                 }
             ],
-            options={"ftol": 1e-13, "maxiter": 200},
+            options={"ftol": 1e-13, "maxiter": 500},
         )
         assert done.success, done.message
         return S * np.sqrt(done.fun), done.x
@@ -173,7 +173,9 @@ def test_zero_residual_optimum_matches_slsqp(duration, frame_start):
     x = np.asarray(space.free_part(result.motion.coefficients))
     assert ref.residual_amplitude(x) <= 1e-9
     assert float(result.violation.residual_amplitude) <= 1e-9
-    expected, _ = ref.solve(_quintic_free(space))
+    # SLSQP starts from the unconstrained optimum (from the quintic it ran out of 200
+    # iterations at T = 1 s); where it starts does not change the optimum it converges to.
+    expected, _ = ref.solve(free_x)
     np.testing.assert_allclose(float(result.criterion), expected, rtol=1e-7)
     assert float(result.criterion) > float(free.criterion) * (1 + 1e-4)
 

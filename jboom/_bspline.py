@@ -29,6 +29,7 @@ __all__ = [
     "design_matrix",
     "evaluate",
     "evaluate_piecewise",
+    "evaluate_piecewise_derivatives",
     "gauss_legendre_nodes",
     "taylor_matrix",
 ]
@@ -173,20 +174,32 @@ def evaluate_piecewise(taylor, x, derivative: int = 0):
     the Cox-de Boor recursion's $O(p^2)$, which keeps programs that evaluate
     the spline at every solver stage small (faster to compile and to run).
     """
+    (value,) = evaluate_piecewise_derivatives(taylor, x, (derivative,))
+    return value
+
+
+def evaluate_piecewise_derivatives(taylor, x, derivatives: tuple[int, ...]):
+    """Several derivatives of a spline in Taylor form at `x` (see `evaluate_piecewise`), with
+    one interval search and one gather of the interval's coefficients for all of them (what an
+    ODE solver's stage needs: e.g. $\\alpha$ and $\\ddot\\alpha$ for the torque, eq. 4)."""
     n_intervals, order = taylor.shape
-    if not 0 <= derivative < order:
-        raise ValueError(f"derivative must be in 0..{order - 1}, got {derivative}")
+    for derivative in derivatives:
+        if not 0 <= derivative < order:
+            raise ValueError(f"derivative must be in 0..{order - 1}, got {derivative}")
     x = jnp.asarray(x, dtype=taylor.dtype)
     index = jnp.floor(x * n_intervals).astype(int)
     index = index + (x >= (index + 1) / n_intervals)  # x K may round below an exact knot
     index = jnp.clip(index, 0, n_intervals - 1)
     u = x - index / n_intervals
-    a = jnp.take(taylor, index, axis=0)
-    value = jnp.zeros_like(x)
-    for k in range(order - 1, derivative - 1, -1):
-        factor = math.factorial(k) // math.factorial(k - derivative)
-        value = value * u + factor * a[..., k]
-    return value
+    a = taylor[index]  # in range after the clip
+    values = []
+    for derivative in derivatives:
+        value = jnp.zeros_like(x)
+        for k in range(order - 1, derivative - 1, -1):
+            factor = math.factorial(k) // math.factorial(k - derivative)
+            value = value * u + factor * a[..., k]
+        values.append(value)
+    return tuple(values)
 
 
 @functools.cache

@@ -50,7 +50,13 @@ from ._dynamics import (
 from ._errors import OptimisationError, ParameterError
 from ._minimise import MinimiseSettings
 from ._parameters import BoomParameters
-from ._simulation import FRAME_STARTS, SimulationSettings, frame_initial_angle, integrate_frame
+from ._simulation import (
+    FRAME_STARTS,
+    SimulationSettings,
+    boom_torque_along,
+    frame_initial_angle,
+    integrate_frame,
+)
 from ._trajectory import BoomMotion, Manoeuvre
 from ._validation import concrete_or_none
 
@@ -229,9 +235,7 @@ def frame_on_grid(
     """$(\\varphi, \\dot\\varphi)$ of (2b) at the times `ts` (the last one $T$), the frame
     starting at rest from `frame_start`, and whether diffrax succeeded."""
 
-    def torque(t):
-        return boom_torque(params, motion(t, 0), motion(t, 2))
-
+    torque = boom_torque_along(params, motion)
     phi_start = frame_initial_angle(params, motion(0.0), frame_start)
     y0 = (phi_start, jnp.zeros_like(phi_start))
     sol = integrate_frame(params, torque, y0, 0.0, motion.duration, ts, settings)

@@ -61,7 +61,13 @@ from ._dynamics import (
 from ._errors import ParameterError, SimulationError
 from ._optimise import OptimisationResult, optimise_motion
 from ._parameters import BoomParameters
-from ._simulation import Simulation, SimulationSettings, check_simulation, simulate
+from ._simulation import (
+    _SOLVERS,
+    Simulation,
+    SimulationSettings,
+    check_simulation,
+    simulate,
+)
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 from ._validation import concrete_or_none
 
@@ -78,8 +84,6 @@ __all__ = [
     "optimise_cylinder_motion",
     "simulate_cylinder",
 ]
-
-_SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
 
 
 def cylinder_end_angles(params: BoomParameters, manoeuvre: Manoeuvre):

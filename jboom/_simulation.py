@@ -46,13 +46,15 @@ from ._dynamics import (
 )
 from ._errors import ParameterError, SimulationError
 from ._parameters import BoomParameters
-from ._trajectory import BoomMotion
+from ._solver import UnrolledDopri8
+from ._trajectory import BoomMotion, PiecewiseMotion
 
 __all__ = [
     "FRAME_STARTS",
     "FrameMeasures",
     "Simulation",
     "SimulationSettings",
+    "boom_torque_along",
     "frame_initial_angle",
     "frame_measures",
     "fixed_steps_for",
@@ -68,7 +70,11 @@ class SimulationSettings(eqx.Module):
     - `rtol`, `atol`: tolerances of the PID step-size controller.
     - `max_steps`: step limit; reaching it is an error (`SimulationError`), never a silent
       truncation.
-    - `solver`: `"dopri8"` (default), `"tsit5"` or `"dopri5"`.
+    - `solver`: `"dopri8"` (default: Dormand-Prince 8(7) with its stages unrolled,
+      `jboom._solver.UnrolledDopri8`, 3-10 times cheaper per step than diffrax's for the
+      frame's few states), `"dopri8-diffrax"` (`diffrax.Dopri8`, the same method to round-off,
+      whose program compiles faster: for a simulation that runs once), `"tsit5"` or
+      `"dopri5"`.
     - `fixed_steps`: if set, integrate with this many equal steps instead of the adaptive
       controller (`rtol`/`atol` then unused). Under `vmap` an adaptive controller makes every
       lane take the slowest lane's steps; equal steps sized once for the whole batch (from its
@@ -96,7 +102,12 @@ class SimulationSettings(eqx.Module):
             )
 
 
-_SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
+_SOLVERS = {
+    "dopri8": UnrolledDopri8,
+    "dopri8-diffrax": diffrax.Dopri8,
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+}
 
 
 class Simulation(eqx.Module):
@@ -196,12 +207,19 @@ def _stage_evaluator(motion):
     return motion.piecewise() if isinstance(motion, BoomMotion) else motion
 
 
-def _boom_torque_fn(params: BoomParameters, motion: BoomMotion):
+def _angle_and_acceleration(curve, t):
+    """$(\\alpha(t), \\ddot\\alpha(t))$, with one interval search for a piecewise motion."""
+    if isinstance(curve, PiecewiseMotion):
+        return curve.derivatives(t, (0, 2))
+    return curve(t, 0), curve(t, 2)
+
+
+def boom_torque_along(params: BoomParameters, motion: BoomMotion):
     """$M(t)$ of eq. (4) along `motion` (see `_stage_evaluator`)."""
     curve = _stage_evaluator(motion)
 
     def torque_fn(t):
-        return boom_torque(params, curve(t, 0), curve(t, 2))
+        return boom_torque(params, *_angle_and_acceleration(curve, t))
 
     return torque_fn
 
@@ -230,7 +248,9 @@ def simulate(
     ts = jnp.linspace(0.0, 1.0, n_save) * duration
     phi_start = frame_initial_angle(params, motion(0.0), frame_start)
     y0 = (phi_start, jnp.zeros_like(phi_start))
-    sol = integrate_frame(params, _boom_torque_fn(params, motion), y0, 0.0, duration, ts, settings)
+    sol = integrate_frame(
+        params, boom_torque_along(params, motion), y0, 0.0, duration, ts, settings
+    )
     phi, phi_dot = sol.ys
     alpha = motion(ts, 0)
     alpha_dot = motion(ts, 1)
@@ -319,8 +339,8 @@ def frame_measures(
 
     def field(t, y, params):
         phi, phi_dot, _, _ = y
-        alpha = curve(t, 0)
-        torque = boom_torque(params, alpha, curve(t, 2))
+        alpha, alpha_ddot = _angle_and_acceleration(curve, t)
+        torque = boom_torque(params, alpha, alpha_ddot)
         deflection = phi - static_frame_angle(params, alpha, iterations=equilibrium_iterations)
         force = rod_force(params, torque, alpha - phi)
         return (

@@ -69,7 +69,8 @@ from ._errors import ParameterError
 from ._minimise import MinimiseSettings, Status
 from ._optimise import solve_motion
 from ._parameters import BoomParameters
-from ._simulation import FRAME_STARTS, frame_initial_angle
+from ._simulation import FRAME_STARTS, boom_torque_along, frame_initial_angle
+from ._solver import UnrolledDopri8
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 
 __all__ = [
@@ -210,10 +211,11 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
     duration = motion.duration
     n_steps = frame_steps(params, duration, settings)
 
+    torque = boom_torque_along(params, motion)
+
     def field(t, y, args):
         phi, phi_dot = y
-        torque = boom_torque(params, motion(t, 0), motion(t, 2))
-        return phi_dot, frame_acceleration(params, phi, torque)
+        return phi_dot, frame_acceleration(params, phi, torque(t))
 
     phi_start = frame_initial_angle(params, motion(0.0), settings.frame_start)
     grid = jnp.linspace(0.0, 1.0, settings.n_grid) * duration
@@ -222,7 +224,7 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
     )
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        diffrax.Dopri8(),
+        UnrolledDopri8(),
         t0=0.0,
         t1=duration,
         dt0=duration / n_steps,

@@ -274,3 +274,10 @@ class PiecewiseMotion(eqx.Module):
         """$\\alpha^{(k)}(t)$ in rad/s$^k$ at times `t` (s) in $[0, T]$."""
         s = jnp.asarray(t) / self.duration
         return _bspline.evaluate_piecewise(self.taylor, s, derivative) / self.duration**derivative
+
+    def derivatives(self, t, orders: tuple[int, ...]):
+        """$(\\alpha^{(k)}(t))_{k \\in \\mathrm{orders}}$ (rad/s$^k$) with one interval
+        search and one gather for all of them (e.g. `orders=(0, 2)` at every solver stage)."""
+        s = jnp.asarray(t) / self.duration
+        values = _bspline.evaluate_piecewise_derivatives(self.taylor, s, tuple(orders))
+        return tuple(v / self.duration**k for v, k in zip(values, orders, strict=True))

@@ -27,7 +27,7 @@ from ._constraints import residual_constraint
 from ._dynamics import boom_torque, frame_acceleration
 from ._errors import ParameterError
 from ._parameters import BoomParameters
-from ._simulation import _SOLVERS, SimulationSettings, frame_initial_angle
+from ._simulation import _SOLVERS, SimulationSettings, boom_torque_along, frame_initial_angle
 from ._sqp import SQPResult, SQPSettings, sqp
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 
@@ -66,12 +66,11 @@ def frame_end_forward(
             "the forward-mode frame simulation needs equal steps: give "
             "SimulationSettings(fixed_steps=N) (e.g. jboom.fixed_steps_for(params, T, 40))."
         )
-    curve = motion.piecewise()
+    torque_of = boom_torque_along(params, motion)
 
     def field(t, y, args):
         phi, phi_dot = y
-        torque = boom_torque(params, curve(t, 0), curve(t, 2))
-        return phi_dot, frame_acceleration(params, phi, torque)
+        return phi_dot, frame_acceleration(params, phi, torque_of(t))
 
     phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     duration = motion.duration
@@ -87,12 +86,12 @@ def _transition_solve(free, params, manoeuvre, space, frame_start, settings, ord
     motion = space.motion(free, manoeuvre)
     duration = manoeuvre.duration
     nodes, weights, _ = motion.on_quadrature(order, max_derivative=0)
-    curve = motion.piecewise()
+    torque_of = boom_torque_along(params, motion)
     slope = jax.grad(frame_acceleration, argnums=1)
 
     def field(t, y, args):
         phi, phi_dot, transition = y
-        torque = boom_torque(params, curve(t, 0), curve(t, 2))
+        torque = torque_of(t)
         s = slope(params, phi, torque)
         row = transition[1]
         return phi_dot, frame_acceleration(params, phi, torque), jnp.stack([row, s * transition[0]])

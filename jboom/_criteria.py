@@ -256,8 +256,12 @@ class WeightedCriterion(eqx.Module):
     def needs_simulation(self) -> bool:
         return any(TERMS[name][1] for name in self.weights)
 
-    def normalised_squares(self, params: BoomParameters, motion: BoomMotion) -> dict:
-        """$(v_i/s_i)^2$ for every term present (dimensionless)."""
+    @property
+    def simulated_terms(self) -> tuple[str, ...]:
+        """The names of the terms present that need a simulation, sorted."""
+        return tuple(sorted(name for name in self.weights if TERMS[name][1]))
+
+    def _simulation_free_squares(self, params: BoomParameters, motion: BoomMotion) -> dict:
         scales = _scales(params, motion.duration)
         order = self.quadrature_order
         out = {}
@@ -268,6 +272,17 @@ class WeightedCriterion(eqx.Module):
             out["torque"] = torque / scales["torque"] ** 2
         if "torque_rate" in self.weights:
             out["torque_rate"] = rate / scales["torque_rate"] ** 2
+        return out
+
+    def simulation_free_loss(self, params: BoomParameters, motion: BoomMotion):
+        """The weighted sum of the terms present that need no simulation (0 if none)."""
+        squares = self._simulation_free_squares(params, motion)
+        return sum((self.weights[name] * v for name, v in squares.items()), jnp.zeros(()))
+
+    def normalised_squares(self, params: BoomParameters, motion: BoomMotion) -> dict:
+        """$(v_i/s_i)^2$ for every term present (dimensionless)."""
+        scales = _scales(params, motion.duration)
+        out = self._simulation_free_squares(params, motion)
         if self.needs_simulation:
             frame = frame_measures(
                 params,
@@ -275,6 +290,7 @@ class WeightedCriterion(eqx.Module):
                 frame_start=self.frame_start,
                 n_grid=self.n_grid,
                 settings=self.simulation,
+                end_only=self.simulated_terms == ("residual",),
             )
             for name, value in (
                 ("deflection", frame.mean_square_deflection),

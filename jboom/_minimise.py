@@ -147,7 +147,7 @@ def _status(value, decrement, it, since_best, settings: MinimiseSettings):
     return jnp.where(finite, status, Status.DIVERGED)
 
 
-def _linesearch(settings: MinimiseSettings):
+def _linesearch(settings: MinimiseSettings, store_grad: bool = True):
     """optax's backtracking (Armijo) line search, trying the full (quasi-)Newton step first
     every iteration, and accepting a step whose increase is within round-off of the value
     (`rtol`): near the optimum the predicted decrease $\\lambda^2/2$ falls below the
@@ -158,7 +158,7 @@ def _linesearch(settings: MinimiseSettings):
         increase_factor=jnp.inf,
         max_learning_rate=1.0,
         rtol=settings.roundoff_rtol,
-        store_grad=True,
+        store_grad=store_grad,
     )
 
 
@@ -167,6 +167,7 @@ class _Carry(NamedTuple):
     opt_state: optax.OptState
     hessian: jax.Array  # current Hessian (Newton) or unused placeholder (L-BFGS)
     value: jax.Array
+    grad: jax.Array
     decrement: jax.Array
     best: jax.Array
     since_best: jax.Array
@@ -176,7 +177,9 @@ class _Carry(NamedTuple):
     history_decrement: jax.Array
 
 
-def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=None):
+def minimise(
+    fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=None, derivatives=None
+):
     """Minimise the scalar `fun(x)` over a 1-D array `x` from `x0`.
 
     **Arguments:**
@@ -185,6 +188,11 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
     - `settings`: a `MinimiseSettings`.
     - `hessian`: for `"lbfgs"`, an optional matrix for the preconditioner instead of the exact
       Hessian at `x0` (useful when that is expensive, e.g. through a simulation).
+    - `derivatives`: for `"newton"`, an optional function `x -> (gradient, curvature)` that
+      replaces `jax.grad(fun)` and `jax.hessian(fun)` (e.g. a Gauss-Newton curvature, or
+      derivatives that `fun` cannot give in reverse mode); `fun` is then only evaluated (the
+      line search's trial points), never differentiated. The gradient must be exact: the
+      convergence test uses it.
 
     **Returns:** a `MinimiseResult`. Works under `jit` and `vmap` (each lane has its own
     status; finished lanes stop changing).
@@ -195,7 +203,7 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
         objective = fun
         start = x0
         newton = scale_by_modified_newton(floor)
-        optimiser = _linesearch(settings)
+        optimiser = _linesearch(settings, store_grad=derivatives is None)
 
         def step(grad, opt_state, y, value, hess):
             direction, _ = newton.update(grad, optax.EmptyState(), y, hessian=hess)
@@ -206,8 +214,16 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
         def to_x(y):
             return y
 
-        def curvature(y):
-            return jax.hessian(objective)(y)
+        if derivatives is None:
+
+            def gradient_and_curvature(y, opt_state):
+                return optax.tree.get(opt_state, "grad"), jax.hessian(objective)(y)
+
+        else:
+
+            def gradient_and_curvature(y, opt_state):
+                del opt_state
+                return derivatives(y)
 
         def decrement_of(grad, hess):
             return jnp.sqrt(jnp.maximum(-grad @ _newton_direction(hess, grad, floor), 0.0))
@@ -233,27 +249,32 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
             del hess
             return optimiser.update(grad, opt_state, z, value=value, grad=grad, value_fn=objective)
 
-        def curvature(z):
-            return jnp.zeros((0, 0), z.dtype)
+        def gradient_and_curvature(z, opt_state):
+            return optax.tree.get(opt_state, "grad"), jnp.zeros((0, 0), z.dtype)
 
         def decrement_of(grad, hess):
             return jnp.linalg.norm(grad)
 
-    value_and_grad = optax.value_and_grad_from_state(objective)
-    v0, g0 = jax.value_and_grad(objective)(start)
-    h0_current = curvature(start)
+    if derivatives is None:
+        v0, g0 = jax.value_and_grad(objective)(start)
+        h0_current = (
+            jax.hessian(objective)(start)
+            if settings.method == "newton"
+            else jnp.zeros((0, 0), start.dtype)
+        )
+    else:
+        v0 = objective(start)
+        g0, h0_current = derivatives(start)
     d0 = decrement_of(g0, h0_current)
     n_history = settings.max_iterations + 1
     nan = jnp.full((n_history,), jnp.nan, dtype=v0.dtype)
     zero = jnp.asarray(0)
 
     def body(c: _Carry) -> _Carry:
-        value, grad = value_and_grad(c.x, state=c.opt_state)
-        updates, opt_state = step(grad, c.opt_state, c.x, value, c.hessian)
+        updates, opt_state = step(c.grad, c.opt_state, c.x, c.value, c.hessian)
         x = optax.apply_updates(c.x, updates)
         new_value = optax.tree.get(opt_state, "value")
-        new_grad = optax.tree.get(opt_state, "grad")
-        hess = curvature(x)
+        new_grad, hess = gradient_and_curvature(x, opt_state)
         decrement = decrement_of(new_grad, hess)
         it = c.it + 1
         improved = new_value < c.best
@@ -263,6 +284,7 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
             opt_state=opt_state,
             hessian=hess,
             value=new_value,
+            grad=new_grad,
             decrement=decrement,
             best=jnp.where(improved, new_value, c.best),
             since_best=since_best,
@@ -277,6 +299,7 @@ def minimise(fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=N
         opt_state=optimiser.init(start),
         hessian=h0_current,
         value=v0,
+        grad=g0,
         decrement=d0,
         best=v0,
         since_best=zero,

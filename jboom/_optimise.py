@@ -42,6 +42,7 @@ from ._constraints import (
 )
 from ._criteria import RMSTorque
 from ._errors import OptimisationError, ParameterError
+from ._gauss_newton import residual_gauss_newton, residual_only
 from ._minimise import MinimiseSettings, Status, minimise
 from ._parameters import BoomParameters
 from ._simulation import SimulationSettings, fixed_steps_for
@@ -117,11 +118,14 @@ def solve_motion(
     reported `criterion` is the criterion alone.
 
     A criterion whose loss needs a simulation (`criterion.needs_simulation`, e.g. a
-    `WeightedCriterion` with a frame term) is always minimised by preconditioned L-BFGS, with
-    the Hessian of its simulation-free `criterion.preconditioner_loss` at the start as the
-    preconditioner: the modified Newton method's `jax.hessian` is forward-over-reverse, and
-    diffrax's reverse-mode `RecursiveCheckpointAdjoint` has no forward mode. For the same
-    reason the optimal motion of such a criterion is not differentiated implicitly (that needs
+    `WeightedCriterion` with a frame term): if its only simulated term is the residual
+    vibration and its simulation has equal steps, by the modified Newton method with the exact
+    gradient and a Gauss-Newton curvature (`jboom._gauss_newton`: the frame's transition
+    matrix gives the residual's Jacobian, no reverse mode through the solver); otherwise by
+    preconditioned L-BFGS, with the Hessian of its simulation-free
+    `criterion.preconditioner_loss` at the start as the preconditioner: the modified Newton
+    method's `jax.hessian` is forward-over-reverse, and diffrax's reverse-mode
+    `RecursiveCheckpointAdjoint` has no forward mode. For the same reason the optimal motion of such a criterion is not differentiated implicitly (that needs
     the loss's Hessian): its control points carry no derivative, while the optimal value's
     derivative is still right by the envelope theorem ($\\nabla_x f = 0$ at the optimum).
 
@@ -147,17 +151,27 @@ def solve_motion(
         return criterion_loss(free, params, manoeuvre) + space.scale_penalty(free)
 
     constants = jax.lax.stop_gradient((params, manoeuvre, initial_free))
-    hessian = None
-    if getattr(criterion, "needs_simulation", False):
-        # Simulated terms: preconditioned L-BFGS, preconditioner from the simulation-free part.
-        settings = dataclasses.replace(settings, method="lbfgs")
+    simulated = getattr(criterion, "needs_simulation", False)
+    if residual_only(criterion):
+        # Residual vibration as the only simulated term: modified Newton with the exact
+        # gradient and a Gauss-Newton curvature from the frame's transition matrix.
+        settings = dataclasses.replace(settings, method="newton")
+        evaluate, derivatives = residual_gauss_newton(criterion, constants[0], constants[1], space)
+        result = minimise(evaluate, constants[2], settings, derivatives=derivatives)
+    else:
+        hessian = None
+        if simulated:
+            # Other simulated terms: preconditioned L-BFGS, preconditioner from the
+            # simulation-free part.
+            settings = dataclasses.replace(settings, method="lbfgs")
 
-        def preconditioner(free):
-            motion = space.motion(free, constants[1])
-            return criterion.preconditioner_loss(constants[0], motion) + space.scale_penalty(free)
+            def preconditioner(free):
+                motion = space.motion(free, constants[1])
+                loss = criterion.preconditioner_loss(constants[0], motion)
+                return loss + space.scale_penalty(free)
 
-        hessian = jax.hessian(preconditioner)(constants[2])
-    result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
+            hessian = jax.hessian(preconditioner)(constants[2])
+        result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
 
     def gradient(free):
         return jax.grad(loss_at)(free, params, manoeuvre)
@@ -165,7 +179,7 @@ def solve_motion(
     def tangent_solve(linear, rhs):
         return jnp.linalg.solve(jax.jacobian(linear)(rhs), rhs)
 
-    if hessian is None:
+    if not simulated:
         free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
     else:  # no implicit differentiation through a simulation (see the docstring)
         free = result.x

@@ -179,6 +179,7 @@ def integrate_frame(
 
 
 def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
+    """diffrax's `diffeqsolve` with `settings`, saving at `ts` (`None`: at `t1` only)."""
     if settings.fixed_steps is None:
         controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
         dt0, max_steps = None, settings.max_steps
@@ -193,7 +194,7 @@ def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
         dt0=dt0,
         y0=y0,
         args=params,
-        saveat=diffrax.SaveAt(ts=ts),
+        saveat=diffrax.SaveAt(t1=True) if ts is None else diffrax.SaveAt(ts=ts),
         stepsize_controller=controller,
         max_steps=max_steps,
         throw=False,
@@ -324,10 +325,15 @@ def frame_measures(
     n_grid: int = 201,
     settings: SimulationSettings = SimulationSettings(),
     equilibrium_iterations: int = 8,
+    end_only: bool = False,
 ) -> FrameMeasures:
     """Integrate (2b) with the running integrals of $(\\varphi - \\varphi_{eq}(\\alpha))^2$ and
     $F_1^2$ as two more states (see the module's docstring). Not jitted (it is called inside
     the optimiser's loss); differentiable in reverse mode.
+
+    `end_only`: integrate $(\\varphi, \\dot\\varphi)$ alone and save only the end state, for
+    a criterion that needs nothing else (the residual vibration): about 10 times cheaper. The
+    mean squares are then NaN and `rod_force` is empty.
 
     `equilibrium_iterations`: safeguarded-Newton iterations for $\\varphi_{eq}(\\alpha(t))$ at
     every stage of the solver (the iteration converges quadratically from its linearised start,
@@ -335,6 +341,20 @@ def frame_measures(
     admissible stiffness that is not close to the stability limit).
     """
     duration = motion.duration
+    if end_only:
+        torque = boom_torque_along(params, motion)
+        phi_start = frame_initial_angle(params, motion(0.0), frame_start)
+        y0 = (phi_start, jnp.zeros_like(phi_start))
+        sol = _diffeqsolve(_frame_vector_field(torque), y0, 0.0, duration, None, params, settings)
+        nan = jnp.full_like(phi_start, jnp.nan)
+        return FrameMeasures(
+            phi_end=sol.ys[0][-1],
+            phi_dot_end=sol.ys[1][-1],
+            mean_square_deflection=nan,
+            mean_square_rod_force=nan,
+            rod_force=jnp.zeros((0,), phi_start.dtype),
+            succeeded=sol.result == diffrax.RESULTS.successful,
+        )
     curve = _stage_evaluator(motion)
 
     def field(t, y, params):

@@ -89,7 +89,10 @@ class CasadiSweep:
     - `manoeuvre`: a `Manoeuvre` (scalars).
     - `n_control`, `degree`, `ends`, `quadrature_order`: the spline space (as
       `jboom.SplineSpace`).
-    - `residual_weight`: $w$.
+    - `residual_weight`: $w$; 0 leaves the frame out of the NLP (a simulation-free problem).
+    - `rate_weight`: $\\delta$ (s): the torque term becomes the comprehensive criterion's
+      $\\frac1T\\int (M^2 + \\delta^2 \\dot M^2)\\,dt$, $\\dot M = J\\dddot\\alpha - S\\sin\\alpha\\,\\dot\\alpha$
+      (as `jboom.TorqueRate`), by the same quadrature.
     - `n_steps`: equal DOP853 steps of the frame over $[0, T]$ (size it for the stiffest
       point of the sweep, as jboom's `fixed_steps`).
     - `tol`: IPOPT's convergence tolerance.
@@ -105,7 +108,8 @@ class CasadiSweep:
         ends: str = "rest",
         quadrature_order: int = 8,
         residual_weight: float = 1.0,
-        n_steps: int,
+        rate_weight: float = 0.0,
+        n_steps: int = 0,
         tol: float = 1e-10,
         jit: bool = False,
         ipopt_options: dict | None = None,
@@ -140,6 +144,19 @@ class CasadiSweep:
         s_q = (0.5 * (edges[1:] + edges[:-1])[:, None] + half * nodes).ravel()
         w_q = (half * weights).ravel()
         mean_square_torque = ca.dot(ca.DM(w_q), torque(s_q) ** 2)
+        if rate_weight > 0:
+            b0, b1, b3 = (_sparse(_basis(n_control, degree, s_q, d)) for d in (0, 1, 3))
+            rate = (
+                J * (b3 @ coefficients) / T**3
+                - S * ca.sin(b0 @ coefficients) * (b1 @ coefficients) / T
+            )
+            mean_square_torque = mean_square_torque + rate_weight**2 * ca.dot(ca.DM(w_q), rate**2)
+        if residual_weight == 0:
+            loss = mean_square_torque / S**2
+            self._finish(x, K, phi_eq_end, loss, ca.MX.zeros(1), tol, jit, ipopt_options, start)
+            return
+        if n_steps < 1:
+            raise ValueError("n_steps (equal DOP853 steps of the frame) must be >= 1.")
 
         # the frame: DOP853 stages at t_n + C_i h, torque there precomputed from x
         stages = dop853.N_STAGES
@@ -169,6 +186,10 @@ class CasadiSweep:
         residual_square = (phi_end - phi_eq_end) ** 2 + phi_dot_end**2 * J2 / K
 
         loss = mean_square_torque / S**2 + residual_weight * residual_square * K**2 / S**2
+        self._finish(x, K, phi_eq_end, loss, residual_square, tol, jit, ipopt_options, start)
+
+    def _finish(self, x, K, phi_eq_end, loss, residual_square, tol, jit, ipopt_options, start):
+        """Build the measures function and IPOPT's solver for the loss."""
         self._measures = ca.Function(
             "measures",
             [x, ca.vertcat(K, phi_eq_end)],

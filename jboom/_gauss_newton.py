@@ -76,8 +76,9 @@ def residual_gauss_newton(
         return simulation_free(x) + weight * jnp.sum(residual(x) ** 2)
 
     def derivatives(x):
-        r, jvp = jax.linearize(residual, x)
-        jacobian = jax.vmap(jvp, out_axes=1)(jnp.eye(x.size, dtype=x.dtype))
+        # jacfwd, not linearize: a while loop cannot be split into its primal and tangent
+        # parts, so linearize would run the simulation once per direction.
+        jacobian, r = jax.jacfwd(lambda y: (residual(y),) * 2, has_aux=True)(x)
         gradient = jax.grad(simulation_free)(x) + 2 * weight * jacobian.T @ r
         curvature = jax.hessian(simulation_free)(x) + 2 * weight * jacobian.T @ jacobian
         return gradient, curvature

@@ -1,0 +1,195 @@
+"""Benchmark (issue 3): one compiled solve of the comprehensive (torque-rate) criterion and of a
+frame-dependent criterion with the simulation in the loss, jboom against CasADi + IPOPT on the
+same problem, timed side by side in one run.
+
+Cases (paper's values, boom mode, 20 control points of degree 5, both codes from the quintic
+rest-to-rest motion's control points):
+
+- **torque rate**: `jboom.TorqueRate(delta)`, $C_\\delta = [\\frac1T\\int(M^2 + \\delta^2\\dot M^2)dt]^{1/2}$,
+  simulation-free; jboom's modified Newton method against IPOPT with CasADi's exact Hessian
+  on the same B-spline NLP and quadrature (`experiments/casadi_sweep.py`, `residual_weight=0`);
+- **torque + residual**: `WeightedCriterion({"torque": 1, "residual": 1})` at the paper's
+  stiffness: the frame simulated in the loss, 20 equal 8th-order steps per period in both
+  codes (jboom: Dormand-Prince 8(7) through diffrax, Newton with a Gauss-Newton curvature;
+  CasADi: the DOP853 tableau unrolled in the NLP's graph, exact Hessian).
+
+jboom: `jax.jit(solve_motion)` compiled once, then the median of `--repeats` calls. CasADi:
+IPOPT's solve time (the NLP built once, not counted), median of `--repeats` solves, with
+CasADi's virtual machine and with its C code compiled by gcc -O2 (`jit`). The two optima
+are compared in the criterion (matched accuracy: both discretisations are converged to far
+below the difference that would matter).
+
+    python experiments/benchmark_criteria.py [--repeats 5] [--out DIR] [--docs]
+
+`--docs` writes the table into docs/performance.md. SMOKE=1 runs one small case, no C code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import equinox as eqx  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jboom  # noqa: E402
+from jboom._io import json_bytes, replace_marked_section, write_directory  # noqa: E402
+from jboom._provenance import provenance  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchmark_sweep import machine  # noqa: E402
+from casadi_sweep import CasadiSweep  # noqa: E402
+
+SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
+ROOT = Path(__file__).resolve().parent.parent
+STIFFNESS = 5e5
+
+#: (label, duration T (s), ends, delta (s) or None, residual weight)
+CASES = [
+    ("torque rate, T = 1 s, delta = 0.01 s, rest ends", 1.0, "rest", 0.01, 0.0),
+    ("torque rate, T = 3 s, delta = 0.1 s, smooth ends", 3.0, "smooth", 0.1, 0.0),
+    ("torque + residual, T = 1 s", 1.0, "rest", None, 1.0),
+    ("torque + residual, T = 3 s", 3.0, "rest", None, 1.0),
+]
+
+
+def _median_time(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), out
+
+
+def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
+    params = jboom.BoomParameters(stiffness=STIFFNESS)
+    manoeuvre = jboom.Manoeuvre(duration=duration)
+    space = jboom.SplineSpace(n_control=n_control, ends=ends)
+    steps = jboom.fixed_steps_for(params, duration)
+    if delta is not None:
+        criterion = jboom.TorqueRate(delta)
+    else:
+        criterion = jboom.WeightedCriterion(
+            {"torque": 1.0, "residual": weight},
+            simulation=jboom.SimulationSettings(fixed_steps=steps),
+        )
+    settings = jboom.MinimiseSettings()
+    solve = eqx.filter_jit(jboom.solve_motion)
+    start = time.perf_counter()
+    jax.block_until_ready(solve(params, manoeuvre, space, criterion, settings))
+    compile_seconds = time.perf_counter() - start
+    seconds, result = _median_time(
+        lambda: solve(params, manoeuvre, space, criterion, settings), repeats
+    )
+    row = {
+        "case": label,
+        "jboom_seconds": seconds,
+        "jboom_compile_seconds": compile_seconds,
+        "jboom_criterion": float(result.criterion),
+        "jboom_iterations": int(result.iterations),
+        "jboom_converged": bool(result.converged),
+        "frame_steps": steps if delta is None else 0,
+    }
+    for name, jit in (("casadi_vm", False), ("casadi_c", True)):
+        if jit and not jit_c:
+            continue
+        nlp = CasadiSweep(
+            params,
+            manoeuvre,
+            n_control=n_control,
+            ends=ends,
+            residual_weight=weight,
+            rate_weight=delta or 0.0,
+            n_steps=steps,
+            jit=jit,
+        )
+        points = [nlp.solve(STIFFNESS) for _ in range(repeats)]
+        row[f"{name}_build_seconds"] = nlp.build_seconds
+        row[f"{name}_seconds"] = float(np.median([p.seconds for p in points]))
+        row[f"{name}_criterion"] = points[0].criterion
+        row[f"{name}_iterations"] = points[0].iterations
+        row[f"{name}_success"] = all(p.success for p in points)
+        row[f"ratio_{name}_over_jboom"] = row[f"{name}_seconds"] / seconds
+    row["relative_difference"] = abs(row["jboom_criterion"] / row["casadi_vm_criterion"] - 1)
+    print(json.dumps(row), flush=True)
+    return row
+
+
+def markdown(report) -> str:
+    m = report["machine"]
+    lines = [
+        f"Measured by `python experiments/benchmark_criteria.py --docs` on {m['cpu_count']} CPU "
+        f"cores ({m['processor']}), Python {m['python']}, jax {m['jax']}, diffrax "
+        f"{m['diffrax']}, casadi {m['casadi']}; git {report['provenance']['git_revision']}; "
+        f"load average {report['load_average']:.1f} at the start; median of "
+        f"{report['repeats']} solves each.",
+        "",
+        "| case | jboom | IPOPT, CasADi VM | IPOPT, CasADi C | C / jboom | jboom iterations "
+        "(IPOPT) | criterion difference |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in report["cases"]:
+        c_time = f"{r['casadi_c_seconds'] * 1e3:.1f} ms" if "casadi_c_seconds" in r else "-"
+        ratio = f"**{r['ratio_casadi_c_over_jboom']:.1f}x**" if "casadi_c_seconds" in r else "-"
+        lines.append(
+            f"| {r['case']} | {r['jboom_seconds'] * 1e3:.2f} ms | "
+            f"{r['casadi_vm_seconds'] * 1e3:.1f} ms | {c_time} | {ratio} | "
+            f"{r['jboom_iterations']} ({r['casadi_vm_iterations']}) | "
+            f"{r['relative_difference']:.1e} |"
+        )
+    lines += [
+        "",
+        "C / jboom is IPOPT's solve time with CasADi's compiled C code over jboom's compiled "
+        "solve (above 1: jboom is faster). jboom's one-off compilations took "
+        + ", ".join(f"{r['jboom_compile_seconds']:.1f} s" for r in report["cases"])
+        + ".",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=2 if SMOKE else 5)
+    parser.add_argument("--out", type=Path, default=Path("results/benchmark_criteria"))
+    parser.add_argument("--docs", action="store_true", help="Write the table into docs.")
+    args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
+    cases = CASES[:1] + CASES[2:3] if SMOKE else CASES
+    n_control = 8 if SMOKE else 20
+    rows = [bench_case(*case, args.repeats, n_control, not SMOKE) for case in cases]
+    report = {
+        "cases": rows,
+        "repeats": args.repeats,
+        "load_average": load,
+        "machine": machine(),
+        "provenance": provenance(),
+        "smoke": SMOKE,
+    }
+    table = markdown(report)
+    write_directory(
+        args.out,
+        {
+            "benchmark.json": json_bytes(report),
+            "provenance.json": json_bytes(report["provenance"]),
+            "table.md": table.encode(),
+        },
+    )
+    if args.docs:
+        begin, end = "<!-- benchmark_criteria:begin -->", "<!-- benchmark_criteria:end -->"
+        replace_marked_section(
+            ROOT / "docs" / "performance.md", begin, end, f"{begin}\n{table}\n{end}"
+        )
+    return report
+
+
+if __name__ == "__main__":
+    main()

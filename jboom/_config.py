@@ -40,7 +40,9 @@ class OptimizeConfig:
     `None` means the cylinder-mode default resolution, `jboom.optimise_cylinder_motion`).
     Constraints (boom mode, `jboom.MotionConstraints`): `zero_residual` ends the move with the
     frame at rest in its equilibrium; `max_speed` (deg/s), `max_torque` (N m) and
-    `max_rod_force` (N) bound $|\\dot\\alpha|$, $|M|$ and $|F_1|$ (`None`: no bound).
+    `max_rod_force` (N) bound $|\\dot\\alpha|$, $|M|$ and $|F_1|$ (`None`: no bound);
+    `constraint_method` (`"auto"`, `"augmented_lagrangian"` or `"sqp"`) solves them
+    (`MotionConstraints.method`: `"auto"` takes SQP for the zero-residual condition alone).
     `gtol` of `None` means 1e-8, or 1e-6 when a term needs the simulation (the optimum's value
     is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below the simulation's
     accuracy, while its round-off keeps the decrement from reaching 1e-8).
@@ -77,6 +79,7 @@ class OptimizeConfig:
     max_speed: float | None = None
     max_torque: float | None = None
     max_rod_force: float | None = None
+    constraint_method: str = "auto"
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -89,6 +92,14 @@ class OptimizeConfig:
                 if value not in FRAME_STARTS:
                     raise ParameterError(
                         f"frame_start must be one of {FRAME_STARTS}, got {value!r}."
+                    )
+                continue
+            if field.name == "constraint_method":
+                from ._constraints import CONSTRAINED_METHODS
+
+                if value not in CONSTRAINED_METHODS:
+                    raise ParameterError(
+                        f"constraint_method must be one of {CONSTRAINED_METHODS}, got {value!r}."
                     )
                 continue
             if field.name == "mode":
@@ -142,7 +153,13 @@ class OptimizeConfig:
                     "for no bound."
                 )
         speed = None if self.max_speed is None else np.deg2rad(self.max_speed)
-        return MotionConstraints(self.zero_residual, speed, self.max_torque, self.max_rod_force)
+        return MotionConstraints(
+            self.zero_residual,
+            speed,
+            self.max_torque,
+            self.max_rod_force,
+            method=self.constraint_method,
+        )
 
     def _check_cylinder_mode(self):
         if self.frame_start != "equilibrium":

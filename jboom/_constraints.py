@@ -86,7 +86,7 @@ MOTION_CONSTRAINED = ConstrainedSettings(
 
 #: Solvers of a constrained motion: the augmented Lagrangian (`jboom._constrained`, any
 #: constraints) and SQP (`jboom._zero_residual`, the zero-residual condition alone).
-CONSTRAINED_METHODS = ("augmented_lagrangian", "sqp")
+CONSTRAINED_METHODS = ("auto", "augmented_lagrangian", "sqp")
 
 
 def _bound(name, value, unit):
@@ -117,11 +117,12 @@ class MotionConstraints(eqx.Module):
       inside `solve_motion`, `None` means the adaptive default `SimulationSettings()`.
     - `solver` (static): the `ConstrainedSettings` of the augmented Lagrangian
       (default `MOTION_CONSTRAINED`); its `ctol` is also the SQP's.
-    - `method` (static): `"augmented_lagrangian"` (default) or `"sqp"`: Newton-KKT steps with
-      the criterion's exact Hessian and the constraint's Jacobian by the frame's transition
-      matrix (`jboom._zero_residual`, `jboom._sqp`; 17-30 times faster, see
-      docs/constraints.md). SQP takes the zero-residual condition alone (no bounds) and a
-      criterion that needs no simulation.
+    - `method` (static): `"auto"` (default), `"augmented_lagrangian"` or `"sqp"`: Newton-KKT
+      steps with the criterion's exact Hessian and the constraint's Jacobian by the frame's
+      transition matrix (`jboom._zero_residual`, `jboom._sqp`; about 5 times faster than the
+      augmented Lagrangian, see docs/constraints.md). SQP takes the zero-residual condition
+      alone (no bounds) and a criterion that needs no simulation; `"auto"` uses it exactly
+      then (`resolved_method`), and the augmented Lagrangian otherwise.
     """
 
     zero_residual: bool = eqx.field(static=True)
@@ -145,7 +146,7 @@ class MotionConstraints(eqx.Module):
         fine_tolerance: float = 1e-3,
         simulation: SimulationSettings | None = None,
         solver: ConstrainedSettings = MOTION_CONSTRAINED,
-        method: str = "augmented_lagrangian",
+        method: str = "auto",
     ):
         self.zero_residual = zero_residual
         self.max_speed = _bound("max_speed", max_speed, "rad/s")
@@ -182,6 +183,16 @@ class MotionConstraints(eqx.Module):
                 "zero_residual=True and no max_speed/max_torque/max_rod_force, or use "
                 "method='augmented_lagrangian' for bounds."
             )
+
+    def resolved_method(self, criterion) -> str:
+        """The method that solves these constraints with `criterion`: `method`, or for
+        `"auto"`, `"sqp"` if only the zero-residual condition is set and the criterion needs
+        no simulation, else `"augmented_lagrangian"`."""
+        if self.method != "auto":
+            return self.method
+        simple = self.zero_residual and not self.bounds
+        simulated = getattr(criterion, "needs_simulation", False)
+        return "sqp" if simple and not simulated else "augmented_lagrangian"
 
     @property
     def bounds(self) -> dict:

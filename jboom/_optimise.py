@@ -225,7 +225,7 @@ def solve_constrained_motion(
     the envelope theorem instead: $\\partial_\\theta(f + \\lambda^\\top c)$ at the optimum).
     """
     simulation = constraints.simulation or SimulationSettings()
-    if constraints.method == "sqp":
+    if constraints.resolved_method(criterion) == "sqp":
         return _solve_sqp(
             params, manoeuvre, space, criterion, constraints, frame_start, initial_free
         )

@@ -163,6 +163,7 @@ def _constraint_summary(config: OptimizeConfig, result: OptimisationResult) -> d
             "max_torque": config.max_torque,
             "max_rod_force": config.max_rod_force,
         },
+        "constraint_method": config.constraints().resolved_method(config.criterion()),
         "violation": {
             "residual_amplitude": float(np.rad2deg(v.residual_amplitude)),
             "residual_relative": float(v.residual_relative),

@@ -183,6 +183,14 @@ def _model_options(function):
     "exactly up to a reported violation (boom mode; docs/constraints.md).",
 )
 @click.option(
+    "--constraint-method",
+    type=click.Choice(["auto", "augmented_lagrangian", "sqp"]),
+    default="auto",
+    help="How constraints are solved: auto (SQP for --zero-residual alone with a "
+    "simulation-free criterion, else the augmented Lagrangian), augmented_lagrangian or sqp "
+    "(docs/constraints.md).",
+)
+@click.option(
     "--monotone/--no-monotone",
     default=False,
     help="No reverse motion: monotone spline control points, so alpha never passes its ends.",

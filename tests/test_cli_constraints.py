@@ -75,3 +75,46 @@ def test_bad_zero_residual_in_config_file(tmp_path):
     assert result.exit_code != 0
     assert "zero_residual must be true or false" in result.output
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_zero_residual_auto_takes_sqp_and_agrees_with_the_augmented_lagrangian(tmp_path):
+    common = ("--zero-residual", "--stiffness", "1e5", "--frame-start", "equilibrium")
+    summaries = {}
+    for method in ("auto", "augmented_lagrangian"):
+        result, _ = _invoke(
+            tmp_path / method, *common, "--n-control", "12", "--constraint-method", method
+        )
+        assert result.exit_code == 0, result.output
+        summaries[method] = json.loads(result.stdout)
+    assert summaries["auto"]["constraint_method"] == "sqp"
+    assert summaries["augmented_lagrangian"]["constraint_method"] == "augmented_lagrangian"
+    for summary in summaries.values():
+        assert summary["constraints_satisfied"] is True
+        assert summary["violation"]["residual_amplitude"] <= np.rad2deg(1e-9)
+    assert summaries["auto"]["criterion"] == pytest.approx(
+        summaries["augmented_lagrangian"]["criterion"], rel=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--constraint-method", "sqp", "--max-speed", "50"), "zero-residual condition alone"),
+        (("--constraint-method", "newton", "--zero-residual"), "Invalid value"),
+    ],
+)
+def test_bad_constraint_method_fails_without_output(tmp_path, args, message):
+    result, out = _invoke(tmp_path, *args)
+    assert result.exit_code != 0
+    assert message in result.output
+    assert not out.exists()
+
+
+def test_bad_constraint_method_in_config_file(tmp_path):
+    config = tmp_path / "run.json"
+    config.write_text(json.dumps({"zero_residual": True, "constraint_method": "ipopt"}))
+    result, out = _invoke(tmp_path, "--config", str(config))
+    assert result.exit_code != 0
+    assert "constraint_method must be one of" in result.output
+    assert not out.exists()

@@ -264,3 +264,104 @@ def test_speed_and_torque_bounds_match_slsqp(bounds):
         torque = jboom.boom_torque(params, motion(t), motion(t, 2))
         peak, bound = np.max(np.abs(np.asarray(torque))), bounds["max_torque"]
     assert bound * (1 - 1e-6) <= peak <= bound * (1 + 1e-4)  # binds; between-grid excess small
+
+
+A1, A2 = 0.5, 1.0  # the default mounts (m)
+
+
+def _slsqp_rod_force_bound(ref, n_grid, max_rod_force):
+    """The rod-force bound |F1(t_i)| <= F on the same grid by SLSQP, F1 from eq. (3) with
+    psi = alpha - phi, phi and its sensitivities to the free control points from the DOP853
+    variational equations (dense output at rtol 1e-13): nothing of jboom's numerics."""
+    k, T, nf = ref.k, ref.T, ref.n - 2 * ref.k
+    s = np.linspace(0.0, 1.0, n_grid)
+    b0, b2 = ref.basis(s), ref.basis2(s) / T**2
+    cache = {}
+
+    def force(x):
+        key = np.asarray(x).tobytes()
+        if key in cache:
+            return cache[key]
+        c = ref.full(x)
+
+        def rhs(t, y):
+            u = np.array([t / T])
+            bb0, bb2 = ref.basis(u)[0], ref.basis2(u)[0] / T**2
+            a = bb0 @ c
+            torque = J * (bb2 @ c) + S * np.cos(a)
+            d_torque = J * bb2[k:-k] - S * np.sin(a) * bb0[k:-k]
+            phi, phi_dot, sens, sens_dot = y[0], y[1], y[2 : 2 + nf], y[2 + nf :]
+            phi_ddot = (-torque - W * np.cos(phi) - ref.kk * phi) / J2
+            sens_ddot = (-d_torque + W * np.sin(phi) * sens - ref.kk * sens) / J2
+            return np.concatenate([[phi_dot, phi_ddot], sens_dot, sens_ddot])
+
+        y0 = np.zeros(2 + 2 * nf)
+        y0[0] = ref.phi_start
+        sol = scipy.integrate.solve_ivp(
+            rhs, (0.0, T), y0, method="DOP853", rtol=1e-13, atol=1e-15, dense_output=True
+        )
+        y = sol.sol(s * T)
+        phi, d_phi = y[0], y[2 : 2 + nf].T
+        a = b0 @ c
+        torque = J * (b2 @ c) + S * np.cos(a)
+        d_torque = J * b2[:, k:-k] - S * np.sin(a)[:, None] * b0[:, k:-k]
+        psi = a - phi
+        d_psi = b0[:, k:-k] - d_phi
+        length = np.sqrt(A1**2 + A2**2 - 2 * A1 * A2 * np.cos(psi))
+        g = length / (A1 * A2 * np.sin(psi))
+        dg = (A1 * A2 * np.sin(psi) / length) / (A1 * A2 * np.sin(psi)) - g / np.tan(psi)
+        value = torque * g
+        jac = d_torque * g[:, None] + (torque * dg)[:, None] * d_psi
+        cache[key] = (value, jac)
+        return value, jac
+
+    constraints = [
+        {
+            "type": "ineq",
+            "fun": lambda x, sg=sign: 1.0 - sg * force(x)[0] / max_rod_force,
+            "jac": lambda x, sg=sign: -sg * force(x)[1] / max_rod_force,
+        }
+        for sign in (1.0, -1.0)
+    ]
+    space = jboom.SplineSpace(n_control=ref.n)
+    done = scipy.optimize.minimize(
+        ref.loss,
+        _quintic_free(space),
+        jac=True,
+        method="SLSQP",
+        constraints=constraints,
+        options={"ftol": 1e-13, "maxiter": 300},
+    )
+    assert done.success, done.message
+    return S * np.sqrt(done.fun), done.x
+
+
+@pytest.mark.heavy
+def test_rod_force_bound_matches_slsqp():
+    """Paper values, T = 1 s, 12 control points, the frame from phi = 0: a rod-force bound
+    10 % under the unconstrained optimum's peak binds, and jboom's constrained optimum (PHR
+    augmented Lagrangian through the diffrax simulation) agrees with SLSQP's."""
+    params, manoeuvre = jboom.BoomParameters(), jboom.Manoeuvre(A0, AT, 1.0)
+    space = jboom.SplineSpace(n_control=12)
+    free = jboom.optimise_motion(params, manoeuvre, space)
+    t = jnp.linspace(0.0, 1.0, 201)
+    phi, _, _ = frame_on_grid(params, free.motion, t, "zero", jboom.SimulationSettings())
+    peak = float(
+        jnp.max(
+            jnp.abs(
+                jboom.rod_force(
+                    params,
+                    jboom.boom_torque(params, free.motion(t), free.motion(t, 2)),
+                    free.motion(t) - phi,
+                )
+            )
+        )
+    )
+    bound = 0.9 * peak
+    result = jboom.optimise_motion(
+        params, manoeuvre, space, constraints=jboom.MotionConstraints(max_rod_force=bound)
+    )
+    assert bool(result.converged)
+    expected, _ = _slsqp_rod_force_bound(Reference(5e5, 1.0, "zero", n=12), 201, bound)
+    assert float(result.criterion) > float(free.criterion) * (1 + 1e-4)  # the bound binds
+    np.testing.assert_allclose(float(result.criterion), expected, rtol=1e-7)

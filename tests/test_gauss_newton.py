@@ -76,6 +76,7 @@ def monkeypatch_module():
     patch.undo()
 
 
+@pytest.mark.slow
 def test_same_optimum_as_lbfgs_with_reverse_mode_gradients(optima):
     newton, lbfgs = optima
     assert bool(newton.converged) and bool(lbfgs.converged)
@@ -96,6 +97,7 @@ def _scipy_loss(free):
     return (ref["rms_torque"] / S) ** 2 + (ref["residual_amplitude"] / d) ** 2
 
 
+@pytest.mark.slow
 def test_optimum_agrees_with_scipy_and_is_stationary(optima):
     newton, _ = optima
     x = np.asarray(SPACE.free_part(newton.motion.coefficients))

@@ -59,6 +59,8 @@ def test_speed_bound_run_respects_the_bound(tmp_path):
         (("--max-speed", "-5"), "max_speed must be a positive bound in deg/s"),
         (("--max-torque", "0"), "max_torque must be a positive bound"),
         (("--zero-residual", "--mode", "cylinder"), "boom-mode constraint"),
+        (("--constraint-method", "sqp", "--max-speed", "50"), "zero-residual condition alone"),
+        (("--constraint-method", "newton", "--zero-residual"), "Invalid value"),
     ],
 )
 def test_infeasible_or_bad_constraints_fail_without_output(tmp_path, args, message):
@@ -95,20 +97,6 @@ def test_zero_residual_auto_takes_sqp_and_agrees_with_the_augmented_lagrangian(t
     assert summaries["auto"]["criterion"] == pytest.approx(
         summaries["augmented_lagrangian"]["criterion"], rel=1e-9
     )
-
-
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (("--constraint-method", "sqp", "--max-speed", "50"), "zero-residual condition alone"),
-        (("--constraint-method", "newton", "--zero-residual"), "Invalid value"),
-    ],
-)
-def test_bad_constraint_method_fails_without_output(tmp_path, args, message):
-    result, out = _invoke(tmp_path, *args)
-    assert result.exit_code != 0
-    assert message in result.output
-    assert not out.exists()
 
 
 def test_bad_constraint_method_in_config_file(tmp_path):

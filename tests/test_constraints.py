@@ -68,29 +68,34 @@ class Reference:
         dm = (J * self.b2[:, k:-k] - S * np.sin(a)[:, None] * self.b0[:, k:-k]) / S
         return np.sum(self.weights * m**2), 2 * (self.weights * m) @ dm
 
+    def variational(self, x, dense=False):
+        """`solve_ivp(DOP853)` of (2b) with the sensitivities of $(\\varphi, \\dot\\varphi)$
+        to the free control points `x` (states: phi, phi', d phi / dx, d phi' / dx)."""
+        c, k, nf, T = self.full(x), self.k, self.n - 2 * self.k, self.T
+
+        def rhs(t, y):
+            u = np.array([t / T])
+            b0, b2 = self.basis(u)[0], self.basis2(u)[0] / T**2
+            a = b0 @ c
+            torque = J * (b2 @ c) + S * np.cos(a)
+            d_torque = J * b2[k:-k] - S * np.sin(a) * b0[k:-k]
+            phi, phi_dot, sens, sens_dot = y[0], y[1], y[2 : 2 + nf], y[2 + nf :]
+            phi_ddot = (-torque - W * np.cos(phi) - self.kk * phi) / J2
+            sens_ddot = (-d_torque + W * np.sin(phi) * sens - self.kk * sens) / J2
+            return np.concatenate([[phi_dot, phi_ddot], sens_dot, sens_ddot])
+
+        y0 = np.zeros(2 + 2 * nf)
+        y0[0] = self.phi_start
+        return scipy.integrate.solve_ivp(
+            rhs, (0.0, T), y0, method="DOP853", rtol=1e-13, atol=1e-15, dense_output=dense
+        )
+
     def frame(self, x):
         """(phi(T), phi'(T)) and their Jacobian in the free control points."""
         key = np.asarray(x).tobytes()
         if key not in self._cache:
-            c, k, nf, T = self.full(x), self.k, self.n - 2 * self.k, self.T
-
-            def rhs(t, y):
-                u = np.array([t / T])
-                b0, b2 = self.basis(u)[0], self.basis2(u)[0] / T**2
-                a = b0 @ c
-                torque = J * (b2 @ c) + S * np.cos(a)
-                d_torque = J * b2[k:-k] - S * np.sin(a) * b0[k:-k]
-                phi, phi_dot, sens, sens_dot = y[0], y[1], y[2 : 2 + nf], y[2 + nf :]
-                phi_ddot = (-torque - W * np.cos(phi) - self.kk * phi) / J2
-                sens_ddot = (-d_torque + W * np.sin(phi) * sens - self.kk * sens) / J2
-                return np.concatenate([[phi_dot, phi_ddot], sens_dot, sens_ddot])
-
-            y0 = np.zeros(2 + 2 * nf)
-            y0[0] = self.phi_start
-            sol = scipy.integrate.solve_ivp(
-                rhs, (0.0, T), y0, method="DOP853", rtol=1e-13, atol=1e-15
-            )
-            y = sol.y[:, -1]
+            nf = self.n - 2 * self.k
+            y = self.variational(x).y[:, -1]
             self._cache[key] = (y[:2], np.stack([y[2 : 2 + nf], y[2 + nf :]]))
         return self._cache[key]
 
@@ -283,24 +288,7 @@ def _slsqp_rod_force_bound(ref, n_grid, max_rod_force):
         if key in cache:
             return cache[key]
         c = ref.full(x)
-
-        def rhs(t, y):
-            u = np.array([t / T])
-            bb0, bb2 = ref.basis(u)[0], ref.basis2(u)[0] / T**2
-            a = bb0 @ c
-            torque = J * (bb2 @ c) + S * np.cos(a)
-            d_torque = J * bb2[k:-k] - S * np.sin(a) * bb0[k:-k]
-            phi, phi_dot, sens, sens_dot = y[0], y[1], y[2 : 2 + nf], y[2 + nf :]
-            phi_ddot = (-torque - W * np.cos(phi) - ref.kk * phi) / J2
-            sens_ddot = (-d_torque + W * np.sin(phi) * sens - ref.kk * sens) / J2
-            return np.concatenate([[phi_dot, phi_ddot], sens_dot, sens_ddot])
-
-        y0 = np.zeros(2 + 2 * nf)
-        y0[0] = ref.phi_start
-        sol = scipy.integrate.solve_ivp(
-            rhs, (0.0, T), y0, method="DOP853", rtol=1e-13, atol=1e-15, dense_output=True
-        )
-        y = sol.sol(s * T)
+        y = ref.variational(x, dense=True).sol(s * T)
         phi, d_phi = y[0], y[2 : 2 + nf].T
         a = b0 @ c
         torque = J * (b2 @ c) + S * np.cos(a)

@@ -34,7 +34,6 @@ from jboom._baselines import motion_measures  # noqa: E402
 from jboom._io import json_bytes, write_directory  # noqa: E402
 from jboom._plotting import figure_png, pyplot  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
-from jboom._simulation import SimulationSettings, fixed_steps_for  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {
@@ -49,7 +48,6 @@ CONFIG = {
     "degree": 5,
     "price_duration_s": 1.0,
     "price_stiffnesses": (5e5,) if SMOKE else (1e5, 3e5, 1e6, 3e6, 1e7),
-    "residual_weight": 1e4,
     "max_iterations": 30 if SMOKE else 500,
     "smoke": SMOKE,
 }
@@ -96,14 +94,15 @@ def residual_price(base_params):
         params = jboom.BoomParameters(stiffness=c)
         space = jboom.SplineSpace(n_control=CONFIG["n_control"])
         free = jboom.optimise_motion(params, _manoeuvre(T), space)
-        weighted = jboom.WeightedCriterion(
-            {"torque": 1.0, "residual": CONFIG["residual_weight"]},
-            frame_start=CONFIG["frame_start"],
-            simulation=SimulationSettings(fixed_steps=fixed_steps_for(params, T)),
-        )
-        settings = jboom.MinimiseSettings(max_iterations=CONFIG["max_iterations"], gtol=1e-6)
+        # the exact zero-residual end condition (SQP, `MotionConstraints(zero_residual=True)`)
         start = time.perf_counter()
-        zero = jboom.optimise_motion(params, _manoeuvre(T), space, weighted, settings)
+        zero = jboom.optimise_motion(
+            params,
+            _manoeuvre(T),
+            space,
+            constraints=jboom.MotionConstraints(zero_residual=True),
+            frame_start=CONFIG["frame_start"],
+        )
         seconds = time.perf_counter() - start
         a = motion_measures(params, free.motion, frame_start=CONFIG["frame_start"])
         b = motion_measures(params, zero.motion, frame_start=CONFIG["frame_start"])
@@ -168,7 +167,7 @@ def figures(rows, price) -> dict[str, bytes]:
     axes[0].set_ylabel("RMS torque increase (%)")
     axes[1].loglog(c, [r["residual_free_deg"] for r in price], "-o", ms=3, label="RMS optimum")
     axes[1].loglog(
-        c, [r["residual_zero_residual_deg"] for r in price], "-s", ms=3, label="residual-weighted"
+        c, [r["residual_zero_residual_deg"] for r in price], "-s", ms=3, label="zero-residual (exact)"
     )
     axes[1].set_ylabel("A_res (deg)")
     axes[1].legend(fontsize=7)
@@ -194,8 +193,8 @@ def tables(rows, price) -> str:
         )
     lines += [
         "",
-        "| c (N/m) | f (Hz) | RMS M, free (N m) | A_res, free (deg) | RMS M, residual-weighted (N m)"
-        " | A_res, residual-weighted (deg) | price (%) |",
+        "| c (N/m) | f (Hz) | RMS M, free (N m) | A_res, free (deg) | RMS M, zero residual (N m)"
+        " | A_res, zero residual (deg) | price (%) |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in price:

@@ -31,7 +31,13 @@ from ._simulation import _SOLVERS, SimulationSettings, boom_torque_along, frame_
 from ._sqp import SQPResult, SQPSettings, sqp
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 
-__all__ = ["JACOBIANS", "frame_end_forward", "frame_end_transition", "solve_zero_residual"]
+__all__ = [
+    "JACOBIANS",
+    "frame_end_forward",
+    "frame_end_transition",
+    "solve_zero_residual",
+    "transition_order",
+]
 
 #: How `solve_zero_residual` takes the constraint's Jacobian.
 JACOBIANS = ("transition", "forward")
@@ -159,6 +165,15 @@ def _frame_end_transition_jvp(space, frame_start, settings, order, primals, tang
     return (phi[-1], phi_dot[-1]), (d_end[0], d_end[1])
 
 
+def transition_order(space: SplineSpace, settings: SimulationSettings) -> int:
+    """Gauss-Legendre points per knot interval for `frame_end_transition`: 16, or as many as
+    the simulation's equal steps per knot interval if that is more (a stiff base turns $\\Phi$
+    through several periods on one knot interval, where 16 points no longer integrate it:
+    measured against forward mode, relative errors 1.8e-4 at c = 1e7 and 6 at c = 1e8 with 16
+    points, 1.6e-9 and 3.3e-9 with this rule; T = 1 s, 20 control points)."""
+    return max(16, -(-settings.fixed_steps // space.n_intervals))
+
+
 def solve_zero_residual(
     params: BoomParameters,
     manoeuvre: Manoeuvre,
@@ -201,7 +216,15 @@ def solve_zero_residual(
 
     def transition_constraint(free):
         motion = motion_of(free)
-        phi, phi_dot = frame_end_transition(free, params, manoeuvre, space, frame_start, simulation)
+        phi, phi_dot = frame_end_transition(
+            free,
+            params,
+            manoeuvre,
+            space,
+            frame_start,
+            simulation,
+            transition_order(space, simulation),
+        )
         return residual_constraint(params, motion(manoeuvre.duration), phi, phi_dot)
 
     if jacobian not in JACOBIANS:

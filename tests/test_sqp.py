@@ -285,3 +285,40 @@ def test_benchmark_zero_residual_smoke(tmp_path):
         assert case[name]["violation"] <= 1e-9
     assert abs(case["sqp_minus_al_relative"]) <= 1e-7
     assert [g["n_intervals"] for g in report["cases"][0]["casadi"]] == [50, 100]
+
+
+@pytest.mark.slow
+def test_vmapped_zero_residual_solve_over_stiffness_equals_single_solves():
+    """`solve_motion` with the zero-residual condition (SQP by `method="auto"`) vmapped over
+    three stiffness values: every lane converges, ends at rest in equilibrium, equals its own
+    single solve with the same settings, and the optimum depends on the stiffness."""
+    stiffness = np.array([1e5, 3e5, 1e6])
+    space = jboom.SplineSpace(n_control=12)
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 1.0)
+    steps = jboom.fixed_steps_for(jboom.BoomParameters(stiffness=stiffness), 1.0, 40)
+    steps = space.n_intervals * -(-steps // space.n_intervals)
+    constraints = jboom.MotionConstraints(
+        zero_residual=True, simulation=jboom.SimulationSettings(fixed_steps=steps)
+    )
+    assert constraints.resolved_method(jboom.RMSTorque()) == "sqp"
+
+    def solve(params):
+        return jboom.solve_motion(
+            params,
+            manoeuvre,
+            space,
+            constraints=constraints,
+            frame_start="equilibrium",
+        )
+
+    batch = jboom.broadcast_batch(jboom.BoomParameters(stiffness=stiffness))
+    batched = jax.jit(jax.vmap(solve))(batch)
+    single = jax.jit(solve)
+    for lane, c in enumerate(stiffness):
+        alone = single(jboom.BoomParameters(stiffness=c))
+        assert bool(batched.converged[lane]) and bool(alone.converged)
+        assert float(batched.violation.residual_amplitude[lane]) <= 1e-9
+        np.testing.assert_allclose(
+            float(batched.criterion[lane]), float(alone.criterion), rtol=1e-12
+        )
+    assert float(batched.criterion[0]) > float(batched.criterion[2]) * (1 + 1e-4)

@@ -11,8 +11,9 @@ one run three ways at matched accuracy:
 
 The criterion is `WeightedCriterion({"torque": 1, "residual": w})` in boom mode: the RMS torque
 plus the residual vibration after the move, so the optimum depends on the stiffness. Its frame
-simulation takes equal steps, 20 per period of the stiffest point, in both codes (jboom: diffrax
-`Dopri8`; CasADi: scipy's DOP853 tableau). Then a scaling curve: jboom's throughput against
+simulation takes equal steps, 20 per period of the stiffest point, in both codes (jboom:
+Dormand-Prince 8(7) through diffrax, `jboom._solver.UnrolledDopri8`; CasADi: scipy's DOP853
+tableau). Then a scaling curve: jboom's throughput against
 the batch size.
 
     python experiments/benchmark_sweep.py [--points 64] [--sizes 1,4,16,64,256,1024] \\

@@ -22,8 +22,8 @@ $K = c\\,l_2^2$, with the frame (2b) $J_2\\ddot\\varphi = -M - m_2 g\\,\\mathrm{
   (exact up to round-off for a spline: the integrand is smooth on each interval);
 - the frame by `n_steps` equal steps of scipy's DOP853 tableau (Hairer's explicit 8th-order
   Dormand-Prince pair, 12 stages), unrolled symbolically with `casadi.Function.mapaccum`.
-  jboom integrates with the same number of equal steps of diffrax's `Dopri8` (the 13-stage
-  Prince-Dormand 8(7) pair): two different 8th-order methods, so the difference of the two
+  jboom integrates with the same number of equal steps of the Prince-Dormand 8(7) pair
+  (diffrax's `Dopri8` tableau, unrolled in `jboom._solver.UnrolledDopri8`): two different 8th-order methods, so the difference of the two
   optima measures both discretisations' error, not a shared one;
 - $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom._transcription.frame_equilibrium`), a
   parameter of the NLP with $c$.

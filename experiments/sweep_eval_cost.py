@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
 from jboom._dynamics import boom_torque, frame_acceleration  # noqa: E402
+from jboom._solver import UnrolledDopri8  # noqa: E402
 
 B = 64
 c = np.geomspace(1e5, 1e6, B)
@@ -42,7 +43,7 @@ def bare(f, p):  # the residual's simulation alone: 2 states, no running integra
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        diffrax.Dopri8(),
+        UnrolledDopri8(),
         0.0,
         1.0,
         1.0 / n,

@@ -167,7 +167,11 @@ def figures(rows, price) -> dict[str, bytes]:
     axes[0].set_ylabel("RMS torque increase (%)")
     axes[1].loglog(c, [r["residual_free_deg"] for r in price], "-o", ms=3, label="RMS optimum")
     axes[1].loglog(
-        c, [r["residual_zero_residual_deg"] for r in price], "-s", ms=3, label="zero-residual (exact)"
+        c,
+        [r["residual_zero_residual_deg"] for r in price],
+        "-s",
+        ms=3,
+        label="zero-residual (exact)",
     )
     axes[1].set_ylabel("A_res (deg)")
     axes[1].legend(fontsize=7)

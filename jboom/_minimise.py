@@ -191,8 +191,8 @@ def minimise(
     - `derivatives`: for `"newton"`, an optional function `x -> (gradient, curvature)` that
       replaces `jax.grad(fun)` and `jax.hessian(fun)` (e.g. a Gauss-Newton curvature, or
       derivatives that `fun` cannot give in reverse mode); `fun` is then only evaluated (the
-      line search's trial points), never differentiated. The gradient must be exact: the
-      convergence test uses it.
+      line search's trial points), never differentiated. The gradient must be accurate to
+      well below `gtol`: the convergence test uses it.
 
     **Returns:** a `MinimiseResult`. Works under `jit` and `vmap` (each lane has its own
     status; finished lanes stop changing).

@@ -119,9 +119,9 @@ def solve_motion(
 
     A criterion whose loss needs a simulation (`criterion.needs_simulation`, e.g. a
     `WeightedCriterion` with a frame term): if its only simulated term is the residual
-    vibration and its simulation has equal steps, by the modified Newton method with the exact
-    gradient and a Gauss-Newton curvature (`jboom._gauss_newton`: the frame's transition
-    matrix gives the residual's Jacobian, no reverse mode through the solver); otherwise by
+    vibration and its simulation has equal steps, by the modified Newton method with a
+    Gauss-Newton curvature (`jboom._gauss_newton`: the frame's transition matrix and a
+    sensitivity quadrature give the residual's Jacobian, no reverse mode through the solver); otherwise by
     preconditioned L-BFGS, with the Hessian of its simulation-free
     `criterion.preconditioner_loss` at the start as the preconditioner: the modified Newton
     method's `jax.hessian` is forward-over-reverse, and diffrax's reverse-mode
@@ -153,8 +153,8 @@ def solve_motion(
     constants = jax.lax.stop_gradient((params, manoeuvre, initial_free))
     simulated = getattr(criterion, "needs_simulation", False)
     if residual_only(criterion):
-        # Residual vibration as the only simulated term: modified Newton with the exact
-        # gradient and a Gauss-Newton curvature from the frame's transition matrix.
+        # Residual vibration as the only simulated term: modified Newton with a Gauss-Newton
+        # curvature from the frame's transition matrix and sensitivity quadrature.
         settings = dataclasses.replace(settings, method="newton")
         evaluate, derivatives = residual_gauss_newton(criterion, constants[0], constants[1], space)
         result = minimise(evaluate, constants[2], settings, derivatives=derivatives)

@@ -327,6 +327,28 @@ def test_cylinder_torque_rate_optimum_matches_casadi():
     _check_round_trip_motion(result, params)
 
 
+#: Cylinder mode, torque rate delta = 0.1 s with smooth ends, T = 3 s, paper values: CasADi +
+#: IPOPT (jboom._transcription, Hermite-Simpson in psi with its second derivative a state) at
+#: N = 200, 400, 800, 1600 gave 20386.81372, 20386.85857, 20386.85995, 20386.85981 N m
+#: (session 3): converged to about 1.4e-4 N m (7e-9 relative).
+CONVERGED_RATE_T3_SMOOTH = 20386.85981
+
+
+@pytest.mark.heavy
+def test_cylinder_torque_rate_smooth_ends_long_move_matches_casadi():
+    """Measured: jboom 20386.86263 N m with 196 control points, 1.4e-7 above the converged
+    CasADi value (a spline cannot beat the optimum)."""
+    params = jboom.BoomParameters()
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 3.0)
+    space = jboom.SplineSpace(n_control=196, ends="smooth")
+    result = jboom.optimise_cylinder_motion(params, manoeuvre, space, jboom.TorqueRate(0.1))
+    assert bool(result.converged)
+    assert float(result.violation) <= 1e-9
+    np.testing.assert_allclose(float(result.criterion), CONVERGED_RATE_T3_SMOOTH, rtol=1e-5)
+    assert float(result.criterion) > CONVERGED_RATE_T3_SMOOTH * (1 - 1e-8)
+    _check_round_trip_motion(result, params)
+
+
 @pytest.mark.heavy
 def test_benchmark_cylinder_smoke(tmp_path):
     """experiments/benchmark_cylinder.py end to end in SMOKE mode (slow: it compiles the

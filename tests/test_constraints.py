@@ -199,6 +199,22 @@ def test_bad_constraint_input():
         jboom.optimise_motion(constraints={"zero_residual": True})
 
 
+def _slsqp_from_quintic(ref, constraints, maxiter):
+    """SLSQP on the reference's loss under `constraints`, from the quintic's control points:
+    the optimal criterion (N m) and free control points."""
+    space = jboom.SplineSpace(n_control=ref.n)
+    done = scipy.optimize.minimize(
+        ref.loss,
+        _quintic_free(space),
+        jac=True,
+        method="SLSQP",
+        constraints=constraints,
+        options={"ftol": 1e-13, "maxiter": maxiter},
+    )
+    assert done.success, done.message
+    return S * np.sqrt(done.fun), done.x
+
+
 def _slsqp_bounds(ref, n_grid, max_speed=None, max_torque=None):
     """The same bounds on the same grid, from scipy's B-spline, by SLSQP (analytic
     Jacobians)."""
@@ -232,17 +248,7 @@ def _slsqp_bounds(ref, n_grid, max_speed=None, max_torque=None):
                     "jac": lambda x, sg=sign: -sg * torque(x)[1] / max_torque,
                 }
             )
-    space = jboom.SplineSpace(n_control=ref.n)
-    done = scipy.optimize.minimize(
-        ref.loss,
-        _quintic_free(space),
-        jac=True,
-        method="SLSQP",
-        constraints=constraints,
-        options={"ftol": 1e-13, "maxiter": 500},
-    )
-    assert done.success, done.message
-    return S * np.sqrt(done.fun), done.x
+    return _slsqp_from_quintic(ref, constraints, maxiter=500)
 
 
 @pytest.mark.slow
@@ -311,17 +317,7 @@ def _slsqp_rod_force_bound(ref, n_grid, max_rod_force):
         }
         for sign in (1.0, -1.0)
     ]
-    space = jboom.SplineSpace(n_control=ref.n)
-    done = scipy.optimize.minimize(
-        ref.loss,
-        _quintic_free(space),
-        jac=True,
-        method="SLSQP",
-        constraints=constraints,
-        options={"ftol": 1e-13, "maxiter": 300},
-    )
-    assert done.success, done.message
-    return S * np.sqrt(done.fun), done.x
+    return _slsqp_from_quintic(ref, constraints, maxiter=300)
 
 
 @pytest.mark.heavy

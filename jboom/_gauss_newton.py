@@ -38,9 +38,9 @@ import jax.numpy as jnp
 
 from . import _bspline
 from ._constraints import residual_constraint
-from ._dynamics import frame_acceleration, frame_natural_frequency
+from ._dynamics import boom_torque, frame_acceleration, frame_natural_frequency
 from ._parameters import BoomParameters
-from ._simulation import boom_torque_along, frame_initial_angle
+from ._simulation import frame_initial_angle
 from ._trajectory import Manoeuvre, SplineSpace
 from ._zero_residual import _fixed_steps, frame_end_forward
 
@@ -61,7 +61,6 @@ def _sensitivity_residual(x, criterion, params, manoeuvre, space):
     dc_dx = jax.jacfwd(lambda y: space.motion(y, manoeuvre).coefficients)(x)
     basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree))  # (K, p+1, n)
     n_intervals, order = basis.shape[0], basis.shape[1]
-    torque_of = boom_torque_along(params, motion)
     curve = motion.piecewise()
     slope = jax.grad(frame_acceleration, argnums=1)
     gain = jax.grad(frame_acceleration, argnums=2)
@@ -78,8 +77,8 @@ def _sensitivity_residual(x, criterion, params, manoeuvre, space):
             b0 = b0 * u + rows[k]
         for k in range(order - 1, 1, -1):
             b2 = b2 * u + k * (k - 1) * rows[k]
-        alpha, _ = curve.derivatives(t, (0, 2))
-        torque = torque_of(t)
+        alpha, alpha_ddot = curve.derivatives(t, (0, 2))
+        torque = boom_torque(params, alpha, alpha_ddot)
         d_torque = (
             params.driven_inertia * b2 / duration**2 - params.static_moment * jnp.sin(alpha) * b0
         )

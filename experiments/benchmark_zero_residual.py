@@ -1,7 +1,8 @@
 """Benchmark: the zero-residual boom-mode solve (paper values, 45 deg -> 85 deg, RMS torque,
 frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom._zero_residual`, with the
 transition-matrix constraint Jacobian, and at T = 1 s also with the forward-mode one) and by
-the augmented Lagrangian (`jboom.optimise_motion` with `MotionConstraints(zero_residual=True)`),
+the augmented Lagrangian (`jboom.optimise_motion` with
+`MotionConstraints(zero_residual=True, method="augmented_lagrangian")`: "auto" would take the SQP),
 against CasADi + IPOPT on the same optimal-control problem, side by side in one run.
 
     python experiments/benchmark_zero_residual.py [--repeats 3] [--out results/benchmark_zero_residual]
@@ -79,7 +80,9 @@ def bench_jboom(duration, n_control, repeats):
 
         return lambda: solve(params, manoeuvre)
 
-    constraints = jboom.MotionConstraints(zero_residual=True, simulation=simulation)
+    constraints = jboom.MotionConstraints(
+        zero_residual=True, simulation=simulation, method="augmented_lagrangian"
+    )
 
     def al_solve():
         return jboom.optimise_motion(

@@ -16,7 +16,7 @@ H \\approx \\nabla^2 f_0 + 2 w J^\\top J .$$
 
 $\\nabla^2 f_0$ is exact (no simulation). $J$ comes from one integration of the frame with
 its transition matrix $\\Phi$ and the sensitivity quadrature over the control points,
-$\\delta y(T) = \\Phi(T)\\int_0^T \\Phi^{-1} b\\,\\delta M\\,dt$ (`_sensitivity_residual`), by the
+$\\delta y(T) = \\Phi(T)\\int_0^T \\Phi^{-1} b\\,\\delta M\\,dt$ (`jboom._zero_residual.residual_and_jacobian`), by the
 same equal Dopri8 steps as the loss: the continuous sensitivity integrated to the simulation's
 accuracy, not the derivative of the discrete simulation itself, from which it differs by
 2e-10 to 9e-10 relative (c = 1e5 to 1e7, T = 1 s, 20 control points, against `jax.jacfwd`
@@ -32,76 +32,15 @@ gradients (to 1e-10 in the criterion; tests/test_gauss_newton.py).
 
 from __future__ import annotations
 
-import diffrax
 import jax
 import jax.numpy as jnp
 
-from . import _bspline
 from ._constraints import residual_constraint
-from ._dynamics import boom_torque, frame_acceleration, frame_natural_frequency
 from ._parameters import BoomParameters
-from ._simulation import frame_initial_angle
 from ._trajectory import Manoeuvre, SplineSpace
-from ._zero_residual import _fixed_steps, frame_end_forward
+from ._zero_residual import frame_end_forward, residual_and_jacobian
 
 __all__ = ["residual_only", "residual_gauss_newton"]
-
-
-def _sensitivity_residual(x, criterion, params, manoeuvre, space):
-    """$r(x)$ and its $2 \\times n$ Jacobian from one integration of the frame, its transition
-    matrix $\\Phi$ and the sensitivity quadrature
-    $Q(t) = \\int_0^t \\Phi^{-1} b\\, \\partial M/\\partial c\\, d\\tau$ over the control points $c$
-    ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$; see
-    `jboom._zero_residual.frame_end_transition` for the tangent equation). $Q$ never enters the
-    vector field, so the unrolled solver's stage combinations for it are dead code that XLA
-    removes: the cost is that of the frame and $\\Phi$ plus the quadrature's integrand."""
-    settings = criterion.simulation
-    motion = space.motion(x, manoeuvre)
-    duration = manoeuvre.duration
-    dc_dx = jax.jacfwd(lambda y: space.motion(y, manoeuvre).coefficients)(x)
-    basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree))  # (K, p+1, n)
-    n_intervals, order = basis.shape[0], basis.shape[1]
-    curve = motion.piecewise()
-    slope = jax.grad(frame_acceleration, argnums=1)
-    gain = jax.grad(frame_acceleration, argnums=2)
-
-    def field(t, y, args):
-        phi, phi_dot, transition, _ = y
-        s = t / duration
-        index = jnp.clip(jnp.floor(s * n_intervals).astype(int), 0, n_intervals - 1)
-        u = s - index / n_intervals
-        rows = basis[index]
-        b0 = jnp.zeros(rows.shape[1:], rows.dtype)
-        b2 = jnp.zeros(rows.shape[1:], rows.dtype)
-        for k in range(order - 1, -1, -1):
-            b0 = b0 * u + rows[k]
-        for k in range(order - 1, 1, -1):
-            b2 = b2 * u + k * (k - 1) * rows[k]
-        alpha, alpha_ddot = curve.derivatives(t, (0, 2))
-        torque = boom_torque(params, alpha, alpha_ddot)
-        d_torque = (
-            params.driven_inertia * b2 / duration**2 - params.static_moment * jnp.sin(alpha) * b0
-        )
-        g = gain(params, phi, torque)
-        inverse_b = jnp.stack([-transition[0, 1] * g, transition[0, 0] * g])
-        return (
-            phi_dot,
-            frame_acceleration(params, phi, torque),
-            jnp.stack([transition[1], slope(params, phi, torque) * transition[0]]),
-            inverse_b[:, None] * d_torque[None, :],
-        )
-
-    phi0 = frame_initial_angle(params, motion(0.0), criterion.frame_start)
-    zero = jnp.zeros_like(phi0)
-    y0 = (phi0, zero, jnp.eye(2, dtype=phi0.dtype), jnp.zeros((2, space.n_control), phi0.dtype))
-    sol = _fixed_steps(field, y0, duration, settings, diffrax.SaveAt(t1=True))
-    phi, phi_dot, transition, quadrature = (leaf[-1] for leaf in sol.ys)
-    nan = jnp.where(sol.result == diffrax.RESULTS.successful, 0.0, jnp.nan)
-    r = residual_constraint(params, motion(duration), phi, phi_dot) + nan
-    d = params.static_moment / params.frame_spring_stiffness
-    omega = frame_natural_frequency(params, "boom")
-    d_end = transition @ quadrature @ dc_dx
-    return r, jnp.stack([d_end[0] / d, d_end[1] / (omega * d)]) + nan
 
 
 def residual_only(criterion) -> bool:
@@ -141,7 +80,7 @@ def residual_gauss_newton(
         return simulation_free(x) + weight * jnp.sum(residual(x) ** 2)
 
     def derivatives(x):
-        r, jacobian = _sensitivity_residual(x, criterion, params, manoeuvre, space)
+        r, jacobian = residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings)
         gradient = jax.grad(simulation_free)(x) + 2 * weight * jacobian.T @ r
         curvature = jax.hessian(simulation_free)(x) + 2 * weight * jacobian.T @ jacobian
         return gradient, curvature

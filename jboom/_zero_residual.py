@@ -7,9 +7,11 @@ the motion).
 
 The criterion's Hessian is exact and cheap (no simulation). The constraint's $2 \\times n$
 Jacobian is not taken by checkpointed reverse mode (two backward passes, ~15 times a forward
-solve each) but either by the frame's **transition matrix** (`frame_end_transition`, the
-default: four more states in one integration, then a quadrature, whatever $n$) or by
-**forward mode** (`frame_end_forward`: diffrax's `ForwardMode` adjoint pushes all $n$ tangents
+solve each) but by the frame's **transition matrix** read at Gauss nodes and a quadrature
+afterwards (`frame_end_transition`, the default: four more states, whatever $n$), by the
+transition matrix with the **sensitivity quadrature** in the same integration
+(`residual_and_jacobian`: $2 \\times$ `n_control` accumulators that never enter the vector
+field; the Gauss-Newton path's Jacobian, `jboom._gauss_newton`), or by **forward mode** (`frame_end_forward`: diffrax's `ForwardMode` adjoint pushes all $n$ tangents
 of the control points through one Dopri8 integration with equal steps). Each SQP iteration
 costs one Jacobian and usually one plain simulation (the line search's trial point); see
 docs/constraints.md for the timings against the augmented Lagrangian and CasADi + IPOPT.
@@ -23,8 +25,9 @@ import diffrax
 import jax
 import jax.numpy as jnp
 
+from . import _bspline
 from ._constraints import residual_constraint
-from ._dynamics import boom_torque, frame_acceleration
+from ._dynamics import boom_torque, frame_acceleration, frame_natural_frequency
 from ._errors import ParameterError
 from ._parameters import BoomParameters
 from ._simulation import _SOLVERS, SimulationSettings, boom_torque_along, frame_initial_angle
@@ -35,12 +38,13 @@ __all__ = [
     "JACOBIANS",
     "frame_end_forward",
     "frame_end_transition",
+    "residual_and_jacobian",
     "solve_zero_residual",
     "transition_order",
 ]
 
 #: How `solve_zero_residual` takes the constraint's Jacobian.
-JACOBIANS = ("transition", "forward")
+JACOBIANS = ("sensitivity", "transition", "forward")
 
 
 def _fixed_steps(field, y0, duration, settings: SimulationSettings, saveat):
@@ -165,6 +169,69 @@ def _frame_end_transition_jvp(space, frame_start, settings, order, primals, tang
     return (phi[-1], phi_dot[-1]), (d_end[0], d_end[1])
 
 
+def residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings):
+    """The scaled zero-residual constraint $r(x)$ (`residual_constraint`) of the motion
+    `space.motion(x, manoeuvre)` and its $2 \\times n$ Jacobian over `x`, from one integration of the frame, its transition
+    matrix $\\Phi$ and the sensitivity quadrature
+    $Q(t) = \\int_0^t \\Phi^{-1} b\\, \\partial M/\\partial c\\, d\\tau$ over the control points $c$
+    ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$; see
+    `jboom._zero_residual.frame_end_transition` for the tangent equation). $Q$ never enters the
+    vector field, so the unrolled solver's stage combinations for it are dead code that XLA
+    removes: the cost is that of the frame and $\\Phi$ plus the quadrature's integrand.
+
+    This is the continuous problem's sensitivity integrated by the same equal steps, not the
+    derivative of the discrete simulation: the two differ by 2e-10 to 9e-10 relative
+    (c = 1e5 to 1e7, T = 1 s, 20 control points, against `jax.jacfwd` through
+    `frame_end_forward`), and the quadrature needs no nodes (unlike `frame_end_transition`).
+    `params` and `manoeuvre` are constants (no derivative flows through this function)."""
+    motion = space.motion(x, manoeuvre)
+    duration = manoeuvre.duration
+    dc_dx = jax.jacfwd(lambda y: space.motion(y, manoeuvre).coefficients)(x)
+    basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree))  # (K, p+1, n)
+    n_intervals, order = basis.shape[0], basis.shape[1]
+    curve = motion.piecewise()
+    slope = jax.grad(frame_acceleration, argnums=1)
+    gain = jax.grad(frame_acceleration, argnums=2)
+
+    def field(t, y, args):
+        phi, phi_dot, transition, _ = y
+        s = t / duration
+        index = jnp.clip(jnp.floor(s * n_intervals).astype(int), 0, n_intervals - 1)
+        u = s - index / n_intervals
+        rows = basis[index]
+        b0 = jnp.zeros(rows.shape[1:], rows.dtype)
+        b2 = jnp.zeros(rows.shape[1:], rows.dtype)
+        for k in range(order - 1, -1, -1):
+            b0 = b0 * u + rows[k]
+        for k in range(order - 1, 1, -1):
+            b2 = b2 * u + k * (k - 1) * rows[k]
+        alpha, alpha_ddot = curve.derivatives(t, (0, 2))
+        torque = boom_torque(params, alpha, alpha_ddot)
+        d_torque = (
+            params.driven_inertia * b2 / duration**2 - params.static_moment * jnp.sin(alpha) * b0
+        )
+        g = gain(params, phi, torque)
+        inverse_b = jnp.stack([-transition[0, 1] * g, transition[0, 0] * g])
+        return (
+            phi_dot,
+            frame_acceleration(params, phi, torque),
+            jnp.stack([transition[1], slope(params, phi, torque) * transition[0]]),
+            inverse_b[:, None] * d_torque[None, :],
+        )
+
+    phi0 = frame_initial_angle(params, motion(0.0), frame_start)
+    zero = jnp.zeros_like(phi0)
+    y0 = (phi0, zero, jnp.eye(2, dtype=phi0.dtype), jnp.zeros((2, space.n_control), phi0.dtype))
+    sol = _fixed_steps(field, y0, duration, settings, diffrax.SaveAt(t1=True))
+    phi, phi_dot, transition, quadrature = (leaf[-1] for leaf in sol.ys)
+    nan = jnp.where(sol.result == diffrax.RESULTS.successful, 0.0, jnp.nan)
+    r = residual_constraint(params, motion(duration), phi, phi_dot) + nan
+    d = params.static_moment / params.frame_spring_stiffness
+    omega = frame_natural_frequency(params, "boom")
+    d_end = transition @ quadrature @ dc_dx
+    return r, jnp.stack([d_end[0] / d, d_end[1] / (omega * d)]) + nan
+
+
 def transition_order(space: SplineSpace, settings: SimulationSettings) -> int:
     """Gauss-Legendre points per knot interval for `frame_end_transition`: 16, or as many as
     the simulation's equal steps per knot interval if that is more (a stiff base turns $\\Phi$
@@ -188,7 +255,11 @@ def solve_zero_residual(
     """Minimise `criterion.loss` (+ the space's scale penalty) over the free control points
     subject to the zero-residual condition, by `jboom._sqp.sqp` with the criterion's exact
     Hessian. The constraint's Jacobian: `jacobian="transition"` (default,
-    `frame_end_transition`) or `"forward"` (`jax.jacfwd` through `frame_end_forward`); the
+    `frame_end_transition`: the transition matrix read at Gauss nodes), `"sensitivity"`
+    (`residual_and_jacobian`: the transition matrix with the sensitivity quadrature in the
+    integration; with the 60-200 control points of the zero-residual problems its $2 \\times$
+    `n_control` accumulators gain nothing on the nodes: T = 1 s took 53 ms in a run where
+    CasADi took 39 ms, against 43 ms when CasADi took 28 ms) or `"forward"` (`jax.jacfwd` through `frame_end_forward`); the
     constraint itself (the line search's trial points) always by `frame_end_forward`. Pure
     (jit/vmap-friendly), no checks: the criterion must not need a simulation
     (`criterion.needs_simulation`).
@@ -229,6 +300,12 @@ def solve_zero_residual(
 
     if jacobian not in JACOBIANS:
         raise ParameterError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}.")
-    jac = jax.jacfwd(transition_constraint if jacobian == "transition" else constraint)
+    if jacobian == "sensitivity":
+
+        def jac(free):
+            return residual_and_jacobian(free, params, manoeuvre, space, frame_start, simulation)[1]
+
+    else:
+        jac = jax.jacfwd(transition_constraint if jacobian == "transition" else constraint)
     result = sqp(loss, constraint, x0, settings, jacobian=jac)
     return result.x, result

@@ -152,8 +152,9 @@ def test_residual_constraint_and_gradient_match_dop853(frame_start):
 
 
 @pytest.mark.heavy
+@pytest.mark.parametrize("method", ["augmented_lagrangian", "sqp"])
 @pytest.mark.parametrize(("duration", "frame_start"), [(1.0, "zero"), (3.0, "equilibrium")])
-def test_zero_residual_optimum_matches_slsqp(duration, frame_start):
+def test_zero_residual_optimum_matches_slsqp(duration, frame_start, method):
     """Soft base (c = 1e5), where the end condition binds: the unconstrained optimum leaves
     the frame oscillating with more than 0.05 rad; the constrained optimum has the reference's
     criterion to 1e-7 and (by the reference's own integration) A_res below 1e-9 rad. (The
@@ -171,7 +172,7 @@ def test_zero_residual_optimum_matches_slsqp(duration, frame_start):
         params,
         manoeuvre,
         space,
-        constraints=jboom.MotionConstraints(zero_residual=True),
+        constraints=jboom.MotionConstraints(zero_residual=True, method=method),
         frame_start=frame_start,
     )
     assert bool(result.converged)

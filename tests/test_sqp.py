@@ -190,7 +190,9 @@ def _both(params, duration, n_control):
         params,
         manoeuvre,
         space,
-        constraints=jboom.MotionConstraints(zero_residual=True, simulation=simulation),
+        constraints=jboom.MotionConstraints(
+            zero_residual=True, simulation=simulation, method="augmented_lagrangian"
+        ),
         frame_start="equilibrium",
     )
     return ours, float(value), al

@@ -41,7 +41,7 @@ import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, replace_marked_section, write_directory  # noqa: E402
+from jboom._io import write_benchmark  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -175,19 +175,8 @@ def main(argv=None):
         "smoke": SMOKE,
     }
     table = markdown(report)
-    write_directory(
-        args.out,
-        {
-            "benchmark.json": json_bytes(report),
-            "provenance.json": json_bytes(report["provenance"]),
-            "table.md": table.encode(),
-        },
-    )
-    if args.docs:
-        begin, end = "<!-- benchmark_criteria:begin -->", "<!-- benchmark_criteria:end -->"
-        replace_marked_section(
-            ROOT / "docs" / "performance.md", begin, end, f"{begin}\n{table}\n{end}"
-        )
+    docs = ROOT / "docs" / "performance.md" if args.docs else None
+    write_benchmark(args.out, report, table, docs, "benchmark_criteria")
     return report
 
 

@@ -181,8 +181,10 @@ def evaluate_piecewise(taylor, x, derivative: int = 0):
 def evaluate_piecewise_derivatives(taylor, x, derivatives: tuple[int, ...]):
     """Several derivatives of a spline in Taylor form at `x` (see `evaluate_piecewise`), with
     one interval search and one gather of the interval's coefficients for all of them (what an
-    ODE solver's stage needs: e.g. $\\alpha$ and $\\ddot\\alpha$ for the torque, eq. 4)."""
-    n_intervals, order = taylor.shape
+    ODE solver's stage needs: e.g. $\\alpha$ and $\\ddot\\alpha$ for the torque, eq. 4).
+    `taylor` may carry axes between the interval and the power, shape `(K, ..., p + 1)`: several
+    splines on the same knots at once (e.g. every basis function), each value of shape `...`."""
+    n_intervals, order = taylor.shape[0], taylor.shape[-1]
     for derivative in derivatives:
         if not 0 <= derivative < order:
             raise ValueError(f"derivative must be in 0..{order - 1}, got {derivative}")

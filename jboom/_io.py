@@ -15,6 +15,7 @@ __all__ = [
     "json_bytes",
     "npz_bytes",
     "replace_marked_section",
+    "write_benchmark",
     "write_directory",
     "write_experiment",
 ]
@@ -111,3 +112,21 @@ def replace_marked_section(path, begin: str, end: str, text: str) -> None:
     partial = path.with_name(f".{path.name}.partial")
     partial.write_text(head + text + tail)
     os.replace(partial, path)
+
+
+def write_benchmark(out, report: dict, table: str, docs: Path | None = None, name: str = ""):
+    """Write a benchmark's `report` (with its `"provenance"`) and markdown `table` as the folder
+    `out` (`benchmark.json`, `provenance.json`, `table.md`, atomically), and with `docs` (a
+    markdown file) also put `table` between its `<!-- NAME:begin -->` and
+    `<!-- NAME:end -->` markers."""
+    write_directory(
+        out,
+        {
+            "benchmark.json": json_bytes(report),
+            "provenance.json": json_bytes(report["provenance"]),
+            "table.md": table.encode(),
+        },
+    )
+    if docs is not None:
+        begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+        replace_marked_section(docs, begin, end, f"{begin}\n{table}\n{end}")

@@ -11,10 +11,10 @@ criterion's loss is minimised subject to the scaled constraints by the augmented
 `jboom._constrained`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
 simulation-free part plus the penalty's Gauss-Newton term. The result reports the remaining
 violation; `optimise_motion` raises `OptimisationError` rather than return a motion that
-violates its constraints beyond the tolerance. With `MotionConstraints(method="sqp")` (the
-zero-residual condition alone, a criterion without simulated terms) the problem is solved by
-SQP instead (`jboom._zero_residual`: Newton-KKT steps with the criterion's exact Hessian and
-the constraint's Jacobian from the frame's transition matrix; 17-30 times faster,
+violates its constraints beyond the tolerance. The zero-residual condition alone, with a
+criterion without simulated terms, is solved by SQP instead (`MotionConstraints`'s default
+`method="auto"`; `jboom._zero_residual`: Newton-KKT steps with the criterion's exact Hessian
+and the constraint's Jacobian from the frame's transition matrix; about 5 times faster,
 docs/constraints.md).
 """
 
@@ -121,11 +121,12 @@ def solve_motion(
     `WeightedCriterion` with a frame term): if its only simulated term is the residual
     vibration and its simulation has equal steps, by the modified Newton method with a
     Gauss-Newton curvature (`jboom._gauss_newton`: the frame's transition matrix and a
-    sensitivity quadrature give the residual's Jacobian, no reverse mode through the solver); otherwise by
-    preconditioned L-BFGS, with the Hessian of its simulation-free
+    sensitivity quadrature give the residual's Jacobian, no reverse mode through the
+    solver); otherwise by preconditioned L-BFGS, with the Hessian of its simulation-free
     `criterion.preconditioner_loss` at the start as the preconditioner: the modified Newton
     method's `jax.hessian` is forward-over-reverse, and diffrax's reverse-mode
-    `RecursiveCheckpointAdjoint` has no forward mode. For the same reason the optimal motion of such a criterion is not differentiated implicitly (that needs
+    `RecursiveCheckpointAdjoint` has no forward mode. For the same reason the optimal motion
+    of such a criterion is not differentiated implicitly (that needs
     the loss's Hessian): its control points carry no derivative, while the optimal value's
     derivative is still right by the envelope theorem ($\\nabla_x f = 0$ at the optimum).
 

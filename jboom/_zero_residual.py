@@ -27,7 +27,7 @@ import jax.numpy as jnp
 
 from . import _bspline
 from ._constraints import residual_constraint
-from ._dynamics import boom_torque, frame_acceleration, frame_natural_frequency
+from ._dynamics import boom_torque, frame_acceleration
 from ._errors import ParameterError
 from ._parameters import BoomParameters
 from ._simulation import _SOLVERS, SimulationSettings, boom_torque_along, frame_initial_angle
@@ -171,8 +171,8 @@ def _frame_end_transition_jvp(space, frame_start, settings, order, primals, tang
 
 def residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings):
     """The scaled zero-residual constraint $r(x)$ (`residual_constraint`) of the motion
-    `space.motion(x, manoeuvre)` and its $2 \\times n$ Jacobian over `x`, from one integration of the frame, its transition
-    matrix $\\Phi$ and the sensitivity quadrature
+    `space.motion(x, manoeuvre)` and its $2 \\times n$ Jacobian over `x`, from one integration
+    of the frame, its transition matrix $\\Phi$ and the sensitivity quadrature
     $Q(t) = \\int_0^t \\Phi^{-1} b\\, \\partial M/\\partial c\\, d\\tau$ over the control points $c$
     ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$; see
     `jboom._zero_residual.frame_end_transition` for the tangent equation). $Q$ never enters the
@@ -187,24 +187,15 @@ def residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings):
     motion = space.motion(x, manoeuvre)
     duration = manoeuvre.duration
     dc_dx = jax.jacfwd(lambda y: space.motion(y, manoeuvre).coefficients)(x)
-    basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree))  # (K, p+1, n)
-    n_intervals, order = basis.shape[0], basis.shape[1]
+    # every basis function in Taylor form, (K, n_control, p + 1)
+    basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree)).transpose(0, 2, 1)
     curve = motion.piecewise()
     slope = jax.grad(frame_acceleration, argnums=1)
     gain = jax.grad(frame_acceleration, argnums=2)
 
     def field(t, y, args):
         phi, phi_dot, transition, _ = y
-        s = t / duration
-        index = jnp.clip(jnp.floor(s * n_intervals).astype(int), 0, n_intervals - 1)
-        u = s - index / n_intervals
-        rows = basis[index]
-        b0 = jnp.zeros(rows.shape[1:], rows.dtype)
-        b2 = jnp.zeros(rows.shape[1:], rows.dtype)
-        for k in range(order - 1, -1, -1):
-            b0 = b0 * u + rows[k]
-        for k in range(order - 1, 1, -1):
-            b2 = b2 * u + k * (k - 1) * rows[k]
+        b0, b2 = _bspline.evaluate_piecewise_derivatives(basis, t / duration, (0, 2))
         alpha, alpha_ddot = curve.derivatives(t, (0, 2))
         torque = boom_torque(params, alpha, alpha_ddot)
         d_torque = (
@@ -225,11 +216,13 @@ def residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings):
     sol = _fixed_steps(field, y0, duration, settings, diffrax.SaveAt(t1=True))
     phi, phi_dot, transition, quadrature = (leaf[-1] for leaf in sol.ys)
     nan = jnp.where(sol.result == diffrax.RESULTS.successful, 0.0, jnp.nan)
-    r = residual_constraint(params, motion(duration), phi, phi_dot) + nan
-    d = params.static_moment / params.frame_spring_stiffness
-    omega = frame_natural_frequency(params, "boom")
-    d_end = transition @ quadrature @ dc_dx
-    return r, jnp.stack([d_end[0] / d, d_end[1] / (omega * d)]) + nan
+
+    def constraint(end):
+        return residual_constraint(params, motion(duration), end[0], end[1])
+
+    end = jnp.stack([phi, phi_dot])
+    d_end = transition @ quadrature @ dc_dx  # d(phi(T), phi'(T)) / dx
+    return constraint(end) + nan, jax.jacfwd(constraint)(end) @ d_end + nan
 
 
 def transition_order(space: SplineSpace, settings: SimulationSettings) -> int:

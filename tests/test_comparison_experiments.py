@@ -1,4 +1,5 @@
-"""The baselines table and the comprehensive-criterion study run end to end in SMOKE mode."""
+"""The baselines table, the comprehensive-criterion study and the criteria benchmark run end to
+end in SMOKE mode."""
 
 import json
 
@@ -42,3 +43,17 @@ def test_comprehensive_study_smoke(tmp_path):
     ):
         assert (out / name).stat().st_size > 1000
     assert json.loads((out / "config.json").read_text())["smoke"] is True
+
+
+@pytest.mark.slow
+def test_benchmark_criteria_smoke(tmp_path):
+    """experiments/benchmark_criteria.py: jboom and CasADi + IPOPT reach the same optimum of
+    each case (the torque rate and torque + residual, small spline) and both converge."""
+    pytest.importorskip("casadi")
+    out = tmp_path / "bench"
+    _run("benchmark_criteria.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "benchmark.json").read_text())
+    assert len(report["cases"]) == 2
+    for case in report["cases"]:
+        assert case["jboom_converged"] and case["casadi_vm_success"]
+        assert case["relative_difference"] < 1e-8

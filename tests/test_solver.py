@@ -81,3 +81,19 @@ def test_derivatives_forward_and_reverse_agree_with_closed_form():
     exact = a * (np.cos(6.0) - np.cos(2.0 * OMEGA))
     np.testing.assert_allclose(forward, exact, rtol=1e-8)
     np.testing.assert_allclose(reverse, exact, rtol=1e-8)
+
+
+@pytest.mark.slow
+def test_benchmark_solver_smoke(tmp_path):
+    """experiments/benchmark_solver.py end to end in SMOKE mode: every row is written, and its
+    two Jacobians of the residual agree (sensitivity quadrature against forward mode)."""
+    import json
+
+    from test_experiments import _run
+
+    out = tmp_path / "bench"
+    _run("benchmark_solver.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "benchmark.json").read_text())
+    assert len(report["steps"]) == 7 and len(report["jacobians"]) == 2
+    assert all(r["ms"] > 0 for r in report["steps"])
+    assert report["jacobian_difference"] < 1e-8

@@ -167,11 +167,6 @@ class OptimizeConfig:
                 "cylinder mode starts the frame at rest in equilibrium (the cylinder holds "
                 f"psi(0)): frame_start must be 'equilibrium', got {self.frame_start!r}."
             )
-        if self.monotone:
-            raise ParameterError(
-                "cylinder mode does not support monotone motion yet: drop --monotone (or "
-                "monotone = true) or use --mode boom."
-            )
         for name in ("zero_residual", "max_speed", "max_torque", "max_rod_force"):
             if getattr(self, name) not in (None, False):
                 raise ParameterError(
@@ -219,14 +214,16 @@ class OptimizeConfig:
         return Manoeuvre(np.deg2rad(self.alpha_start), np.deg2rad(self.alpha_end), self.duration)
 
     def space(self):
-        """The `SplineSpace` of $\\alpha$; `None` for cylinder mode's default resolution."""
+        """The `SplineSpace` of $\\alpha$ (in cylinder mode without `n_control`, the default
+        resolution of `jboom._cylinder.default_alpha_space`, with these ends and monotone)."""
         from ._trajectory import SplineSpace
 
+        options = dict(degree=self.degree, ends=self.ends, monotone=self.monotone)
         if self.n_control is None:
-            return None
-        return SplineSpace(
-            n_control=self.n_control, degree=self.degree, ends=self.ends, monotone=self.monotone
-        )
+            from ._cylinder import default_alpha_space
+
+            return default_alpha_space(self.parameters(), self.duration, **options)
+        return SplineSpace(n_control=self.n_control, **options)
 
     def criterion(self):
         """The `WeightedCriterion` (simulated terms use equal steps, 20 per frame period)."""

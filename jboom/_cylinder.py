@@ -370,6 +370,14 @@ def resolving_control_points(params: BoomParameters, duration, intervals_per_per
     return max(15, int(np.ceil(intervals_per_period * periods))) + 5
 
 
+def default_alpha_space(params: BoomParameters, duration, **options) -> SplineSpace:
+    """The `SplineSpace` of $\\alpha$ that resolves the terminal condition's price:
+    `ALPHA_INTERVALS_PER_PERIOD` knot intervals per frame period plus `ALPHA_EXTRA_INTERVALS`
+    (`duration` concrete); `options` (`ends`, `monotone`) go to `SplineSpace`."""
+    n = resolving_control_points(params, duration, ALPHA_INTERVALS_PER_PERIOD)
+    return SplineSpace(n_control=n + ALPHA_EXTRA_INTERVALS, **options)
+
+
 def fit_command(
     t, psi, duration, n_control: int, psi_start, psi_end, n_fixed: int = 2
 ) -> BoomMotion:
@@ -446,17 +454,13 @@ def optimise_cylinder_motion(
     """
     params = BoomParameters() if params is None else params
     manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
-    if space is None:
-        n = resolving_control_points(params, manoeuvre.duration, ALPHA_INTERVALS_PER_PERIOD)
-        space = SplineSpace(n_control=n + ALPHA_EXTRA_INTERVALS)
+    space = default_alpha_space(params, manoeuvre.duration) if space is None else space
     constraints = MotionConstraints(zero_residual=True) if constraints is None else constraints
     if not isinstance(constraints, MotionConstraints) or not constraints.zero_residual:
         raise ParameterError(
             "cylinder mode needs the frame's terminal condition: pass "
             f"constraints=jboom.MotionConstraints(zero_residual=True), got {constraints!r}."
         )
-    if space.monotone:
-        raise ParameterError("cylinder mode does not support monotone=True yet; use False.")
     if not (isinstance(intervals_per_period, int) and intervals_per_period >= 2):
         raise ParameterError(
             f"intervals_per_period must be an integer >= 2, got {intervals_per_period!r}."

@@ -60,6 +60,14 @@ def _overshoot(alpha, alpha_start: float, alpha_end: float) -> float:
     return float(max(np.max(alpha) - high, low - np.min(alpha), 0.0))
 
 
+def _reversal(values, start: float, end: float) -> float:
+    """The largest retreat (deg) of sampled angles against the direction of the move from
+    `start` to `end`: $\\max_t \\max_{t' \\le t} \\sigma(v(t') - v(t))$, $\\sigma = \\mathrm{sign}(end -
+    start)$; 0 when they never move backwards."""
+    forward = np.sign(end - start) * np.rad2deg(np.asarray(values))
+    return float(np.max(np.maximum.accumulate(forward) - forward))
+
+
 def _criterion_name(config: OptimizeConfig) -> str:
     """`rms_torque` (eq. 5), `torque_rate` (the comprehensive criterion) or `weighted`."""
     if any(w != 0 for name, w in config.weights.items() if name != "torque"):
@@ -192,6 +200,7 @@ def _summary(
         "ends": config.ends,
         "monotone": bool(config.monotone),
         "overshoot": _overshoot(sim.alpha, config.alpha_start, config.alpha_end),
+        "psi_reversal": _reversal(sim.psi, sim.psi[0], sim.psi[-1]),
         "residual_amplitude": float(np.rad2deg(residual)),
         "duration": float(config.duration),
         "converged": True,
@@ -216,6 +225,8 @@ def _summary(
             "duration": "s",
             "alpha_min": "deg",
             "overshoot": "deg (how far alpha passes its end angles; 0 = never)",
+            "psi_reversal": "deg (the largest backward travel of psi, the cylinder, against "
+            "the move; monotone makes alpha monotone, not psi)",
             "phi_min": "deg",
             "peak_rod_force": "N",
             "constraints": "max_speed deg/s, max_torque N m, max_rod_force N",

@@ -19,6 +19,7 @@ docs/constraints.md for the timings against the augmented Lagrangian and CasADi 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import diffrax
@@ -260,6 +261,16 @@ def solve_zero_residual(
     **Returns:** the optimal free control points and the `SQPResult` (its `value` is the loss,
     its `violation` $\\lVert c\\rVert_2 = A_{res}/d$).
     """
+    if initial_free is None and space.monotone:
+        # Newton-KKT on the monotone parameters z from the quintic diverges (c(z) is far from
+        # linear there and the multipliers run away); the free optimum, projected onto the
+        # monotone set (`free_part`), starts it a few steps from the solution.
+        unconstrained = dataclasses.replace(space, monotone=False)
+        free, _ = solve_zero_residual(
+            params, manoeuvre, unconstrained, criterion, frame_start, simulation, settings
+        )
+        coefficients = unconstrained.assemble(free, manoeuvre.alpha_start, manoeuvre.alpha_end)
+        initial_free = space.free_part(coefficients)
     if initial_free is None:
         initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
         initial_free = space.free_part(initial)

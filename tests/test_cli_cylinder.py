@@ -69,7 +69,6 @@ def test_cylinder_arrays_hold_the_command(cylinder_run):
     [
         (["--mode", "sideways"], "sideways"),
         (["--mode", "cylinder", "--frame-start", "zero"], "frame_start"),
-        (["--mode", "cylinder", "--monotone"], "monotone"),
         (["--mode", "cylinder", "--stiffness", "5e3"], "c=5000 N/m"),
     ],
 )
@@ -89,3 +88,21 @@ def test_cylinder_mode_from_config_file(tmp_path):
     assert result.exit_code != 0
     assert "frame_start" in result.output
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_cylinder_monotone_long_move(tmp_path):
+    """--monotone in cylinder mode: the boom's angle never passes 85 deg on the 5 s move (it
+    overshoots by 2.4 deg without, tests/test_cylinder.py), while the summary shows the
+    cylinder reversing against the frame's oscillation."""
+    out = tmp_path / "mono"
+    args = ["optimize", "--mode", "cylinder", "--monotone", "--duration", "5", "--no-plots"]
+    result = CliRunner().invoke(main, [*args, "--json", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary["monotone"] is True and summary["mode"] == "cylinder"
+    assert summary["overshoot"] <= 1e-10  # degrees: round-off of the sampled motion
+    assert summary["alpha_max"] <= 85.0 + 1e-10
+    assert summary["terminal_residual_amplitude"] <= 1e-7
+    assert summary["psi_reversal"] > 0.1
+    assert json.loads((out / "config.json").read_text())["monotone"] is True

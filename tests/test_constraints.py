@@ -350,3 +350,88 @@ def test_rod_force_bound_matches_slsqp():
     expected, _ = _slsqp_rod_force_bound(Reference(5e5, 1.0, "zero", n=12), 201, bound)
     assert float(result.criterion) > float(free.criterion) * (1 + 1e-4)  # the bound binds
     np.testing.assert_allclose(float(result.criterion), expected, rtol=1e-7)
+
+
+@pytest.mark.slow
+def test_monotone_zero_residual_long_move_satisfies_kkt_of_the_reference():
+    """Long move (T = 5 s, paper values), monotone and ending without residual vibration, by
+    the default method (SQP, started from the free optimum projected onto the monotone set).
+    Without monotone the optimum overshoots 85 deg; with it the motion never passes it, and the
+    reference certifies the optimum: the frame's end condition holds by DOP853 and the
+    Karush-Kuhn-Tucker conditions hold with the reference's gradient and constraint Jacobian,
+    multipliers $\\mu \\ge 0$ on the active increments (non-negative least squares)."""
+    params, duration, n = jboom.BoomParameters(), 5.0, 30
+    manoeuvre = jboom.Manoeuvre(A0, AT, duration)
+    constraints = jboom.MotionConstraints(zero_residual=True)
+    space = jboom.SplineSpace(n_control=n, monotone=True)
+    free = jboom.optimise_motion(params, manoeuvre, jboom.SplineSpace(n_control=n))
+    result = jboom.optimise_motion(params, manoeuvre, space, constraints=constraints)
+    assert constraints.resolved_method(jboom.RMSTorque()) == "sqp"
+    assert bool(result.converged)
+    assert np.max(np.asarray(free.motion.coefficients)) > AT + np.deg2rad(1.0)
+    c = np.asarray(result.motion.coefficients)
+    increments = np.diff(c[1:-1])  # from c_{k-1} = alpha_0 to c_{n-k} = alpha_T
+    assert np.all(increments >= 0.0)
+    active = increments <= 1e-12 * (AT - A0)
+    assert 1 <= active.sum() < increments.size  # the monotone constraint binds
+
+    ref = Reference(float(params.stiffness), duration, "zero", n=n)
+    x = c[2:-2]
+    value, jac = ref.constraint(x)
+    assert ref.residual_amplitude(x) <= 1e-9
+    _, grad = ref.loss(x)
+    m = x.size
+    d_increments = np.eye(m + 1, m) - np.eye(m + 1, m, k=-1)  # d increments / d x
+    # grad + jac^T lambda - D_active^T mu = 0 over (lambda free, mu >= 0)
+    system = np.concatenate([jac.T, -d_increments[active].T], axis=1)
+    lower = np.concatenate([np.full(2, -np.inf), np.zeros(active.sum())])
+    fit = scipy.optimize.lsq_linear(system, -grad, bounds=(lower, np.inf), tol=1e-15)
+    assert np.linalg.norm(system @ fit.x + grad) <= 1e-6 * np.linalg.norm(grad)
+    assert np.all(fit.x[2:] > 0)  # strict complementarity on every active increment
+
+
+@pytest.mark.slow
+def test_vmapped_bounded_solve_over_stiffness():
+    """`solve_motion` with a torque bound and the zero-residual condition (the augmented
+    Lagrangian: `"auto"` takes it once a bound is set) vmapped over three stiffness values,
+    T = 1 s. In every lane the bound binds and holds, checked on a fine grid by scipy's
+    B-spline and the torque written from eq. (4); the frame ends at rest in equilibrium by the
+    reference's DOP853 integration; and the lane equals its own single solve."""
+    stiffness = np.array([1e5, 3e5, 1e6])
+    bound = 84000.0  # the free optimum's peak |M| is 104489 N m
+    space = jboom.SplineSpace(n_control=20)
+    manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
+    steps = jboom.fixed_steps_for(jboom.BoomParameters(stiffness=stiffness), 1.0, 40)
+    steps = space.n_intervals * -(-steps // space.n_intervals)
+    constraints = jboom.MotionConstraints(
+        zero_residual=True,
+        max_torque=bound,
+        simulation=jboom.SimulationSettings(fixed_steps=steps),
+    )
+    assert constraints.resolved_method(jboom.RMSTorque()) == "augmented_lagrangian"
+
+    def solve(params):
+        return jboom.solve_motion(params, manoeuvre, space, constraints=constraints)
+
+    batch = jboom.broadcast_batch(jboom.BoomParameters(stiffness=stiffness))
+    batched = jax.jit(jax.vmap(solve))(batch)
+    single = jax.jit(solve)
+    def peak_torque(ref, coefficients, n):
+        s = np.linspace(0.0, 1.0, n)
+        a, a2 = ref.basis(s) @ coefficients, ref.basis2(s) @ coefficients
+        return np.max(np.abs(J * a2 + S * np.cos(a)))
+
+    for lane, c in enumerate(stiffness):
+        assert bool(batched.converged[lane])
+        coefficients = np.asarray(batched.motion.coefficients[lane])
+        ref = Reference(c, 1.0, "zero")
+        assert ref.residual_amplitude(coefficients[2:-2]) <= 1e-9
+        # The bound binds and holds on the constraint grid, where it is imposed ...
+        on_grid = peak_torque(ref, coefficients, constraints.n_grid)
+        assert bound * (1 - 1e-6) <= on_grid <= bound * (1 + 1e-9)
+        # ... and between its points |M| exceeds it a little (measured: up to 98 N m, 0.12 %).
+        assert peak_torque(ref, coefficients, 20001) <= bound * 1.005
+        alone = single(jboom.BoomParameters(stiffness=c))
+        np.testing.assert_allclose(
+            float(batched.criterion[lane]), float(alone.criterion), rtol=1e-10
+        )

@@ -399,3 +399,35 @@ def test_cylinder_figures_smoke(tmp_path):
     for value in (row["criterion"], row["casadi_criterion"]):
         assert abs(value - CONVERGED[1.0, 5e5]) < 2e-5 * CONVERGED[1.0, 5e5]
     assert (out / "cylinder_optimum.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_monotone_long_move_never_passes_the_target():
+    """Long move (T = 5 s, paper values) in cylinder mode. Without `monotone` the optimal boom
+    angle overshoots 85 deg by more than 2 deg; with it the boom's angle alpha = psi + phi never
+    passes 85 deg: exactly for the optimised spline (convex hull), and for the command psi(t)
+    run open-loop through scipy's DOP853 (`_reference`) to within the command's fitting error.
+    The cylinder itself (psi) does reverse: it absorbs the frame's oscillation."""
+    params = jboom.BoomParameters()
+    manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 5.0)
+    target = float(manoeuvre.alpha_end)
+    free = jboom.optimise_cylinder_motion(params, manoeuvre)
+    n = int(free.motion.n_control)
+    space = jboom.SplineSpace(n_control=n, monotone=True)
+    mono = jboom.optimise_cylinder_motion(params, manoeuvre, space)
+    assert bool(free.converged) and bool(mono.converged)
+    assert float(mono.residual_amplitude) <= 1e-9
+    t = np.linspace(0.0, 5.0, 50_001)
+    assert np.rad2deg(np.max(np.asarray(free.motion(t))) - target) > 2.0
+    alpha = np.asarray(mono.motion(t))
+    assert alpha.max() <= target + 1e-12
+    assert np.min(np.asarray(mono.motion(t, 1))) >= -1e-12
+    assert float(free.criterion) < float(mono.criterion) < 1.01 * float(free.criterion)
+
+    ts = np.linspace(0.0, 5.0, 5_001)
+    psi = np.asarray(mono.psi(ts))
+    phi, _, _ = _reference(np.asarray(mono.psi.coefficients), 5.0, 5e5, ts)
+    fitting = float(mono.command_error)
+    assert fitting <= 1e-8
+    assert np.max(psi + phi) <= target + 10 * fitting
+    assert np.max(np.maximum.accumulate(psi) - psi) > np.deg2rad(0.1)  # the cylinder reverses

@@ -106,3 +106,18 @@ def test_cylinder_monotone_long_move(tmp_path):
     assert summary["terminal_residual_amplitude"] <= 1e-7
     assert summary["psi_reversal"] > 0.1
     assert json.loads((out / "config.json").read_text())["monotone"] is True
+
+
+@pytest.mark.parametrize("ends", ["rest", "smooth"])
+@pytest.mark.parametrize("monotone", [False, True])
+def test_cylinder_default_space_keeps_ends_and_monotone(ends, monotone):
+    """Without --n-control cylinder mode resolves the frame's frequency (79 control points for
+    T = 1 s at the paper's stiffness: 3 knot intervals per period plus 15) with the ends and
+    monotone asked for."""
+    from jboom._config import OptimizeConfig
+
+    config = OptimizeConfig(
+        mode="cylinder", n_control=None, frame_start="equilibrium", ends=ends, monotone=monotone
+    )
+    space = config.space()
+    assert (space.n_control, space.ends, space.monotone) == (79, ends, monotone)

@@ -416,6 +416,7 @@ def test_vmapped_bounded_solve_over_stiffness():
     batch = jboom.broadcast_batch(jboom.BoomParameters(stiffness=stiffness))
     batched = jax.jit(jax.vmap(solve))(batch)
     single = jax.jit(solve)
+
     def peak_torque(ref, coefficients, n):
         s = np.linspace(0.0, 1.0, n)
         a, a2 = ref.basis(s) @ coefficients, ref.basis2(s) @ coefficients

@@ -165,7 +165,7 @@ def _linesearch(settings: MinimiseSettings, store_grad: bool = True):
 class _Carry(NamedTuple):
     x: jax.Array
     opt_state: optax.OptState
-    hessian: jax.Array  # current Hessian (Newton) or unused placeholder (L-BFGS)
+    direction: jax.Array  # the modified Newton step at x (Newton) or a placeholder (L-BFGS)
     value: jax.Array
     grad: jax.Array
     decrement: jax.Array
@@ -202,11 +202,9 @@ def minimise(
     if settings.method == "newton":
         objective = fun
         start = x0
-        newton = scale_by_modified_newton(floor)
         optimiser = _linesearch(settings, store_grad=derivatives is None)
 
-        def step(grad, opt_state, y, value, hess):
-            direction, _ = newton.update(grad, optax.EmptyState(), y, hessian=hess)
+        def step(grad, opt_state, y, value, direction):
             return optimiser.update(
                 direction, opt_state, y, value=value, grad=grad, value_fn=objective
             )
@@ -226,7 +224,9 @@ def minimise(
                 return derivatives(y)
 
         def decrement_of(grad, hess):
-            return jnp.sqrt(jnp.maximum(-grad @ _newton_direction(hess, grad, floor), 0.0))
+            # The step is computed once per iterate (one eigendecomposition) and carried.
+            direction = _newton_direction(hess, grad, floor)
+            return jnp.sqrt(jnp.maximum(-grad @ direction, 0.0)), direction
 
     else:
         h0 = jax.hessian(fun)(x0) if hessian is None else hessian
@@ -245,15 +245,16 @@ def minimise(
             linesearch=_linesearch(settings),
         )
 
-        def step(grad, opt_state, z, value, hess):
-            del hess
+        def step(grad, opt_state, z, value, direction):
+            del direction
             return optimiser.update(grad, opt_state, z, value=value, grad=grad, value_fn=objective)
 
         def gradient_and_curvature(z, opt_state):
             return optax.tree.get(opt_state, "grad"), jnp.zeros((0, 0), z.dtype)
 
         def decrement_of(grad, hess):
-            return jnp.linalg.norm(grad)
+            del hess
+            return jnp.linalg.norm(grad), jnp.zeros((0,), grad.dtype)
 
     if derivatives is None:
         v0, g0 = jax.value_and_grad(objective)(start)
@@ -265,24 +266,24 @@ def minimise(
     else:
         v0 = objective(start)
         g0, h0_current = derivatives(start)
-    d0 = decrement_of(g0, h0_current)
+    d0, direction0 = decrement_of(g0, h0_current)
     n_history = settings.max_iterations + 1
     nan = jnp.full((n_history,), jnp.nan, dtype=v0.dtype)
     zero = jnp.asarray(0)
 
     def body(c: _Carry) -> _Carry:
-        updates, opt_state = step(c.grad, c.opt_state, c.x, c.value, c.hessian)
+        updates, opt_state = step(c.grad, c.opt_state, c.x, c.value, c.direction)
         x = optax.apply_updates(c.x, updates)
         new_value = optax.tree.get(opt_state, "value")
         new_grad, hess = gradient_and_curvature(x, opt_state)
-        decrement = decrement_of(new_grad, hess)
+        decrement, direction = decrement_of(new_grad, hess)
         it = c.it + 1
         improved = new_value < c.best
         since_best = jnp.where(improved, 0, c.since_best + 1)
         return _Carry(
             x=x,
             opt_state=opt_state,
-            hessian=hess,
+            direction=direction,
             value=new_value,
             grad=new_grad,
             decrement=decrement,
@@ -297,7 +298,7 @@ def minimise(
     carry = _Carry(
         x=start,
         opt_state=optimiser.init(start),
-        hessian=h0_current,
+        direction=direction0,
         value=v0,
         grad=g0,
         decrement=d0,

@@ -13,7 +13,8 @@ rest-to-rest motion's control points):
   codes (jboom: Dormand-Prince 8(7) through diffrax, Newton with a Gauss-Newton curvature;
   CasADi: the DOP853 tableau unrolled in the NLP's graph, exact Hessian).
 
-jboom: `jax.jit(solve_motion)` compiled once, then the median of `--repeats` calls. CasADi:
+jboom: `jax.jit(solve_motion)` compiled ahead of time once (`.lower().compile()`), then the
+median of 10 x `--repeats` calls of the executable. CasADi:
 IPOPT's solve time (the NLP built once, not counted), median of `--repeats` solves, with
 CasADi's virtual machine and with its C code compiled by gcc -O2 (`jit`). The two optima
 are compared in the criterion (matched accuracy: both discretisations are converged to far
@@ -37,7 +38,6 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
@@ -51,6 +51,9 @@ from casadi_sweep import CasadiSweep  # noqa: E402
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 ROOT = Path(__file__).resolve().parent.parent
 STIFFNESS = 5e5
+#: jboom's calls per CasADi solve timed (its sub-millisecond solves need more for a stable
+#: median on this machine)
+JBOOM_REPEATS = 10
 
 #: (label, duration T (s), ends, delta (s) or None, residual weight)
 CASES = [
@@ -83,13 +86,18 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
             simulation=jboom.SimulationSettings(fixed_steps=steps),
         )
     settings = jboom.MinimiseSettings()
-    solve = eqx.filter_jit(jboom.solve_motion)
+    # Compiled ahead of time: the call runs the executable without jit's dispatch (the
+    # tracing-cache lookup and pytree flattening cost 0.1-0.3 ms, as much as a whole
+    # simulation-free solve), as IPOPT's time excludes building the NLP.
     start = time.perf_counter()
-    jax.block_until_ready(solve(params, manoeuvre, space, criterion, settings))
-    compile_seconds = time.perf_counter() - start
-    seconds, result = _median_time(
-        lambda: solve(params, manoeuvre, space, criterion, settings), repeats
+    solve = (
+        jax.jit(lambda p, m: jboom.solve_motion(p, m, space, criterion, settings))
+        .lower(params, manoeuvre)
+        .compile()
     )
+    jax.block_until_ready(solve(params, manoeuvre))
+    compile_seconds = time.perf_counter() - start
+    seconds, result = _median_time(lambda: solve(params, manoeuvre), JBOOM_REPEATS * repeats)
     row = {
         "case": label,
         "jboom_seconds": seconds,

@@ -1,5 +1,7 @@
-"""Jitted minimisation with curvature: modified Newton or preconditioned L-BFGS, both as optax
-gradient transformations with an optax line search, and a real convergence test.
+"""Jitted minimisation with curvature: modified Newton or preconditioned L-BFGS, each with an
+optax line search, and a real convergence test. (`scale_by_modified_newton` is the Newton step
+as an optax gradient transformation, for loops of one's own; `minimise` computes the same step
+once per iterate, with the decrement.)
 
 The criteria jboom minimises are nearly quadratic in the spline's control points, with a Hessian
 whose condition number grows like $n^4$ (the criterion weighs $\\ddot\\alpha$): plain gradient

@@ -258,6 +258,10 @@ def solve_zero_residual(
     (jit/vmap-friendly), no checks: the criterion must not need a simulation
     (`criterion.needs_simulation`).
 
+    A monotone `space` without `initial_free` starts from the optimum of the same problem
+    without `monotone` (a first SQP solve), projected onto the monotone set by `free_part`;
+    the returned `SQPResult` is the second solve's (docs/monotone.md).
+
     **Returns:** the optimal free control points and the `SQPResult` (its `value` is the loss,
     its `violation` $\\lVert c\\rVert_2 = A_{res}/d$).
     """

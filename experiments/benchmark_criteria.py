@@ -38,6 +38,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
@@ -132,6 +133,58 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
     return row
 
 
+def newton_anatomy(n_control, calls=400):
+    """Where a simulation-free solve's time goes (torque rate, T = 1 s): the whole compiled
+    `minimise`, the same number of bare Newton iterations (gradient, Hessian,
+    eigendecomposition; no line search, no bookkeeping), and each part alone, 100 times in a
+    `fori_loop` (no dispatch). Best of `calls` calls, in microseconds."""
+    from jboom._minimise import _newton_direction, minimise
+
+    params = jboom.BoomParameters(stiffness=STIFFNESS)
+    manoeuvre = jboom.Manoeuvre(duration=1.0)
+    space = jboom.SplineSpace(n_control=n_control)
+    criterion = jboom.TorqueRate(0.01)
+    x0 = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
+
+    def loss(x):
+        return criterion.loss(params, space.motion(x, manoeuvre))
+
+    iterations = int(minimise(loss, x0).iterations)
+
+    def bare_newton(x):
+        def body(_, y):
+            return y + _newton_direction(jax.hessian(loss)(y), jax.grad(loss)(y), 1e-12)
+
+        return jax.lax.fori_loop(0, iterations + 1, body, x)  # one more, for the last test
+
+    def hundred(part):
+        def run(x):
+            return jax.lax.fori_loop(0, 100, lambda _, y: y + 1e-30 * part(y), x)
+
+        return run
+
+    hessian = jax.hessian(loss)(x0)
+    programs = {
+        "minimise": (lambda x: minimise(loss, x).x, x0, 1),
+        "bare_newton": (bare_newton, x0, 1),
+        "gradient": (hundred(jax.grad(loss)), x0, 100),
+        "hessian": (hundred(lambda y: jax.hessian(loss)(y)[0]), x0, 100),
+        "eigh": (hundred(lambda h: jnp.linalg.eigh(h)[1]), hessian, 100),
+    }
+    out = {"iterations": iterations}
+    for name, (fn, arg, count) in programs.items():
+        compiled = jax.jit(fn).lower(arg).compile()
+        jax.block_until_ready(compiled(arg))
+        times = []
+        for _ in range(calls):
+            start = time.perf_counter()
+            jax.block_until_ready(compiled(arg))
+            times.append(time.perf_counter() - start)
+        out[f"{name}_us"] = float(np.min(times)) * 1e6 / count
+    print(json.dumps(out), flush=True)
+    return out
+
+
 def markdown(report) -> str:
     m = report["machine"]
     lines = [
@@ -161,6 +214,16 @@ def markdown(report) -> str:
         + ", ".join(f"{r['jboom_compile_seconds']:.1f} s" for r in report["cases"])
         + ".",
     ]
+    a = report["newton_anatomy"]
+    lines += [
+        "",
+        f"Anatomy of the first row's solve (best of 400 calls): the whole `minimise` "
+        f"({a['iterations']} Newton iterations) {a['minimise_us']:.0f} us; the same iterations "
+        f"plus the last convergence test as bare Newton steps (gradient, Hessian, "
+        f"eigendecomposition; no line search) {a['bare_newton_us']:.0f} us; alone, inside a "
+        f"loop: gradient {a['gradient_us']:.1f} us, Hessian {a['hessian_us']:.1f} us, "
+        f"16 x 16 eigendecomposition {a['eigh_us']:.1f} us.",
+    ]
     return "\n".join(lines)
 
 
@@ -178,6 +241,7 @@ def main(argv=None):
         "cases": rows,
         "repeats": args.repeats,
         "load_average": load,
+        "newton_anatomy": newton_anatomy(n_control),
         "machine": machine(),
         "provenance": provenance(),
         "smoke": SMOKE,

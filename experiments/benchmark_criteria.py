@@ -168,7 +168,8 @@ def newton_anatomy(n_control, calls=400):
         "minimise": (lambda x: minimise(loss, x).x, x0, 1),
         "bare_newton": (bare_newton, x0, 1),
         "gradient": (hundred(jax.grad(loss)), x0, 100),
-        "hessian": (hundred(lambda y: jax.hessian(loss)(y)[0]), x0, 100),
+        # H @ y consumes the whole Hessian (a slice of it could let XLA drop tangents)
+        "hessian": (hundred(lambda y: jax.hessian(loss)(y) @ y), x0, 100),
         "eigh": (hundred(lambda h: jnp.linalg.eigh(h)[1]), hessian, 100),
     }
     out = {"iterations": iterations}

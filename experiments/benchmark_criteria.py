@@ -11,7 +11,10 @@ rest-to-rest motion's control points):
 - **torque + residual**: `WeightedCriterion({"torque": 1, "residual": 1})` at the paper's
   stiffness: the frame simulated in the loss, 20 equal 8th-order steps per period in both
   codes (jboom: Dormand-Prince 8(7) through diffrax, Newton with a Gauss-Newton curvature;
-  CasADi: the DOP853 tableau unrolled in the NLP's graph, exact Hessian).
+  CasADi: the DOP853 tableau unrolled in the NLP's graph, exact Hessian), and jboom again
+  with the frame's end state by variation of constants (`SimulationSettings(solver=
+  "duhamel")`, `jboom._duhamel`: no time stepping; the same Newton method, the residual's
+  Jacobian by reverse mode).
 
 jboom: `jax.jit(solve_motion)` compiled ahead of time once (`.lower().compile()`), then the
 median of 10 x `--repeats` calls of the executable. CasADi:
@@ -74,18 +77,8 @@ def _median_time(fn, repeats):
     return float(np.median(times)), out
 
 
-def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
-    params = jboom.BoomParameters(stiffness=STIFFNESS)
-    manoeuvre = jboom.Manoeuvre(duration=duration)
-    space = jboom.SplineSpace(n_control=n_control, ends=ends)
-    steps = jboom.fixed_steps_for(params, duration)
-    if delta is not None:
-        criterion = jboom.TorqueRate(delta)
-    else:
-        criterion = jboom.WeightedCriterion(
-            {"torque": 1.0, "residual": weight},
-            simulation=jboom.SimulationSettings(fixed_steps=steps),
-        )
+def _jboom_solve(params, manoeuvre, space, criterion, repeats):
+    """Compile `solve_motion` ahead of time, then the median time of `repeats` calls."""
     settings = jboom.MinimiseSettings()
     # Compiled ahead of time: the call runs the executable without jit's dispatch (the
     # tracing-cache lookup and pytree flattening cost 0.1-0.3 ms, as much as a whole
@@ -98,16 +91,37 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
     )
     jax.block_until_ready(solve(params, manoeuvre))
     compile_seconds = time.perf_counter() - start
-    seconds, result = _median_time(lambda: solve(params, manoeuvre), JBOOM_REPEATS * repeats)
-    row = {
-        "case": label,
-        "jboom_seconds": seconds,
-        "jboom_compile_seconds": compile_seconds,
-        "jboom_criterion": float(result.criterion),
-        "jboom_iterations": int(result.iterations),
-        "jboom_converged": bool(result.converged),
-        "frame_steps": steps if delta is None else 0,
-    }
+    seconds, result = _median_time(lambda: solve(params, manoeuvre), repeats)
+    return seconds, compile_seconds, result
+
+
+def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
+    params = jboom.BoomParameters(stiffness=STIFFNESS)
+    manoeuvre = jboom.Manoeuvre(duration=duration)
+    space = jboom.SplineSpace(n_control=n_control, ends=ends)
+    steps = jboom.fixed_steps_for(params, duration)
+    # jboom's frame solvers: diffrax's Dopri8 steps (the prefix "jboom"), and for the
+    # simulated criterion also the Duhamel end state ("jboom_duhamel", no time stepping).
+    variants = (
+        {"jboom": None} if delta is not None else {"jboom": "dopri8", "jboom_duhamel": "duhamel"}
+    )
+    row = {"case": label, "frame_steps": steps if delta is None else 0}
+    for prefix, solver in variants.items():
+        if solver is None:
+            criterion = jboom.TorqueRate(delta)
+        else:
+            criterion = jboom.WeightedCriterion(
+                {"torque": 1.0, "residual": weight},
+                simulation=jboom.SimulationSettings(fixed_steps=steps, solver=solver),
+            )
+        seconds, compile_seconds, result = _jboom_solve(
+            params, manoeuvre, space, criterion, JBOOM_REPEATS * repeats
+        )
+        row[f"{prefix}_seconds"] = seconds
+        row[f"{prefix}_compile_seconds"] = compile_seconds
+        row[f"{prefix}_criterion"] = float(result.criterion)
+        row[f"{prefix}_iterations"] = int(result.iterations)
+        row[f"{prefix}_converged"] = bool(result.converged)
     for name, jit in (("casadi_vm", False), ("casadi_c", True)):
         if jit and not jit_c:
             continue
@@ -127,8 +141,12 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
         row[f"{name}_criterion"] = points[0].criterion
         row[f"{name}_iterations"] = points[0].iterations
         row[f"{name}_success"] = all(p.success for p in points)
-        row[f"ratio_{name}_over_jboom"] = row[f"{name}_seconds"] / seconds
-    row["relative_difference"] = abs(row["jboom_criterion"] / row["casadi_vm_criterion"] - 1)
+        for prefix in variants:
+            row[f"ratio_{name}_over_{prefix}"] = row[f"{name}_seconds"] / row[f"{prefix}_seconds"]
+    for prefix in variants:
+        suffix = prefix.removeprefix("jboom")
+        difference = abs(row[f"{prefix}_criterion"] / row["casadi_vm_criterion"] - 1)
+        row[f"relative_difference{suffix}"] = difference
     print(json.dumps(row), flush=True)
     return row
 
@@ -193,27 +211,43 @@ def markdown(report) -> str:
         f"cores ({m['processor']}), Python {m['python']}, jax {m['jax']}, diffrax "
         f"{m['diffrax']}, casadi {m['casadi']}; git {report['provenance']['git_revision']}; "
         f"load average {report['load_average']:.1f} at the start; median of "
-        f"{report['repeats']} solves each.",
+        f"{report['repeats']} solves each (jboom: {JBOOM_REPEATS} x as many calls).",
         "",
-        "| case | jboom | IPOPT, CasADi VM | IPOPT, CasADi C | C / jboom | jboom iterations "
-        "(IPOPT) | criterion difference |",
-        "|---|---|---|---|---|---|---|",
+        "| case | jboom's frame solver | jboom | IPOPT, CasADi VM | IPOPT, CasADi C | "
+        "C / jboom | jboom iterations (IPOPT) | criterion difference |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    solvers = {"jboom": "none (simulation-free)", "jboom_duhamel": "Duhamel end state"}
     for r in report["cases"]:
-        c_time = f"{r['casadi_c_seconds'] * 1e3:.1f} ms" if "casadi_c_seconds" in r else "-"
-        ratio = f"**{r['ratio_casadi_c_over_jboom']:.1f}x**" if "casadi_c_seconds" in r else "-"
-        lines.append(
-            f"| {r['case']} | {r['jboom_seconds'] * 1e3:.2f} ms | "
-            f"{r['casadi_vm_seconds'] * 1e3:.1f} ms | {c_time} | {ratio} | "
-            f"{r['jboom_iterations']} ({r['casadi_vm_iterations']}) | "
-            f"{r['relative_difference']:.1e} |"
-        )
+        for prefix in ("jboom", "jboom_duhamel"):
+            if f"{prefix}_seconds" not in r:
+                continue
+            solver = solvers[prefix]
+            if prefix == "jboom" and r["frame_steps"]:
+                solver = f"Dopri8, {r['frame_steps']} steps (diffrax)"
+            has_c = "casadi_c_seconds" in r
+            c_time = f"{r['casadi_c_seconds'] * 1e3:.1f} ms" if has_c else "-"
+            ratio = f"**{r[f'ratio_casadi_c_over_{prefix}']:.1f}x**" if has_c else "-"
+            suffix = prefix.removeprefix("jboom")
+            lines.append(
+                f"| {r['case']} | {solver} | {r[f'{prefix}_seconds'] * 1e3:.2f} ms | "
+                f"{r['casadi_vm_seconds'] * 1e3:.1f} ms | {c_time} | {ratio} | "
+                f"{r[f'{prefix}_iterations']} ({r['casadi_vm_iterations']}) | "
+                f"{r[f'relative_difference{suffix}']:.1e} |"
+            )
+    compiles = [
+        f"{r[f'{prefix}_compile_seconds']:.1f} s"
+        for r in report["cases"]
+        for prefix in ("jboom", "jboom_duhamel")
+        if f"{prefix}_compile_seconds" in r
+    ]
     lines += [
         "",
         "C / jboom is IPOPT's solve time with CasADi's compiled C code over jboom's compiled "
-        "solve (above 1: jboom is faster). jboom's one-off compilations took "
-        + ", ".join(f"{r['jboom_compile_seconds']:.1f} s" for r in report["cases"])
-        + ".",
+        "solve (above 1: jboom is faster); CasADi integrates the frame by the same number of "
+        "DOP853 steps in every simulated row. jboom's one-off compilations took "
+        + ", ".join(compiles)
+        + " (in the table's order).",
     ]
     a = report["newton_anatomy"]
     lines += [

@@ -62,10 +62,10 @@ from ._errors import ParameterError, SimulationError
 from ._optimise import OptimisationResult, optimise_motion
 from ._parameters import BoomParameters
 from ._simulation import (
-    _SOLVERS,
     Simulation,
     SimulationSettings,
     check_simulation,
+    diffrax_solver,
     simulate,
 )
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
@@ -144,7 +144,7 @@ def _solve(params, psi: BoomMotion, ts, settings: SimulationSettings, adjoint):
         dt0, max_steps = duration / settings.fixed_steps, settings.fixed_steps + 1
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        _SOLVERS[settings.solver](),
+        diffrax_solver(settings),
         t0=0.0,
         t1=duration,
         dt0=dt0,

@@ -82,8 +82,15 @@ def residual_gauss_newton(
     def value(x):
         return simulation_free(x) + weight * jnp.sum(residual(x) ** 2)
 
+    def residual_jacobian(x):
+        if settings.solver == "duhamel":
+            # No time stepping: two reverse passes through the vectorised end state.
+            r, pullback = jax.vjp(residual, x)
+            return r, jax.vmap(lambda e: pullback(e)[0])(jnp.eye(2, dtype=r.dtype))
+        return residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings)
+
     def derivatives(x):
-        r, jacobian = residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings)
+        r, jacobian = residual_jacobian(x)
         gradient = jax.grad(simulation_free)(x) + 2 * weight * jacobian.T @ r
         curvature = jax.hessian(simulation_free)(x) + 2 * weight * jacobian.T @ jacobian
         return gradient, curvature

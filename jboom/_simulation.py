@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._duhamel import frame_end_duhamel, panels_for
 from ._dynamics import (
     boom_torque,
     cylinder_length,
@@ -79,6 +80,14 @@ class SimulationSettings(eqx.Module):
       controller (`rtol`/`atol` then unused). Under `vmap` an adaptive controller makes every
       lane take the slowest lane's steps; equal steps sized once for the whole batch (from its
       fastest natural frequency) cost every lane the same, predictable amount.
+    - `solver="duhamel"` (with `fixed_steps`, which sizes its panels): no time stepping; the
+      frame's **end state** in boom mode by variation of constants with Picard iteration on
+      the gravity term (`jboom._duhamel`), a few vectorised array operations instead of
+      hundreds of sequential steps. It serves what needs only $(\\varphi(T),
+      \\dot\\varphi(T))$: the `residual` term of a `WeightedCriterion` (alone among the
+      simulated terms) and the zero-residual end condition's forward simulation; anything
+      that needs the frame's history (`simulate`, the other frame terms, cylinder mode)
+      raises `ParameterError`.
     """
 
     rtol: float = eqx.field(static=True, default=1e-10)
@@ -88,8 +97,14 @@ class SimulationSettings(eqx.Module):
     fixed_steps: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
-        if self.solver not in _SOLVERS:
-            raise ParameterError(f"solver must be one of {sorted(_SOLVERS)}, got {self.solver!r}.")
+        if self.solver not in SOLVERS:
+            raise ParameterError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}.")
+        if self.solver == "duhamel" and self.fixed_steps is None:
+            raise ParameterError(
+                "solver='duhamel' sizes its Gauss panels from fixed_steps: give "
+                "SimulationSettings(solver='duhamel', fixed_steps=N), e.g. "
+                "N = jboom.fixed_steps_for(params, T)."
+            )
         if not (self.rtol > 0 and self.atol > 0):
             raise ParameterError(f"rtol and atol must be positive, got {self.rtol}, {self.atol}.")
         if not (isinstance(self.max_steps, int) and self.max_steps > 0):
@@ -108,6 +123,32 @@ _SOLVERS = {
     "tsit5": diffrax.Tsit5,
     "dopri5": diffrax.Dopri5,
 }
+#: `SimulationSettings.solver`'s choices: diffrax's time-stepping solvers and `"duhamel"`.
+SOLVERS = (*_SOLVERS, "duhamel")
+
+
+def diffrax_solver(settings: SimulationSettings):
+    """The diffrax solver of `settings`; `ParameterError` for `"duhamel"`, which has no time
+    history to give."""
+    if settings.solver == "duhamel":
+        raise ParameterError(
+            "solver='duhamel' gives only the frame's end state in boom mode (the 'residual' "
+            "term alone, the zero-residual end condition); this simulation needs the frame's "
+            "history: use a time-stepping solver, e.g. SimulationSettings(solver='dopri8')."
+        )
+    return _SOLVERS[settings.solver]()
+
+
+def frame_end_state(params: BoomParameters, motion, phi_start, settings: SimulationSettings):
+    """$(\\varphi(T), \\dot\\varphi(T))$ of (2b) from rest at `phi_start` and whether that
+    succeeded, by `"duhamel"` (`settings.solver` must be it; the motion a `BoomMotion`)."""
+    if not isinstance(motion, BoomMotion):
+        raise ParameterError(
+            f"solver='duhamel' needs a B-spline motion (jboom.BoomMotion), got "
+            f"{type(motion).__name__}: use a time-stepping solver, e.g. 'dopri8'."
+        )
+    panels = panels_for(settings.fixed_steps, motion.n_control - motion.degree)
+    return frame_end_duhamel(params, motion, phi_start, panels)
 
 
 class Simulation(eqx.Module):
@@ -188,7 +229,7 @@ def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
         dt0, max_steps = (t1 - t0) / settings.fixed_steps, settings.fixed_steps + 1
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        _SOLVERS[settings.solver](),
+        diffrax_solver(settings),
         t0=t0,
         t1=t1,
         dt0=dt0,
@@ -341,6 +382,18 @@ def frame_measures(
     admissible stiffness that is not close to the stability limit).
     """
     duration = motion.duration
+    if end_only and settings.solver == "duhamel":
+        phi_start = frame_initial_angle(params, motion(0.0), frame_start)
+        phi_end, phi_dot_end, succeeded = frame_end_state(params, motion, phi_start, settings)
+        nan = jnp.full_like(phi_start, jnp.nan)
+        return FrameMeasures(
+            phi_end=phi_end,
+            phi_dot_end=phi_dot_end,
+            mean_square_deflection=nan,
+            mean_square_rod_force=nan,
+            rod_force=jnp.zeros((0,), phi_start.dtype),
+            succeeded=succeeded,
+        )
     if end_only:
         torque = boom_torque_along(params, motion)
         phi_start = frame_initial_angle(params, motion(0.0), frame_start)

@@ -31,7 +31,13 @@ from ._constraints import residual_constraint
 from ._dynamics import boom_torque, frame_acceleration
 from ._errors import ParameterError
 from ._parameters import BoomParameters
-from ._simulation import _SOLVERS, SimulationSettings, boom_torque_along, frame_initial_angle
+from ._simulation import (
+    SimulationSettings,
+    boom_torque_along,
+    diffrax_solver,
+    frame_end_state,
+    frame_initial_angle,
+)
 from ._sqp import SQPResult, SQPSettings, sqp
 from ._trajectory import BoomMotion, Manoeuvre, SplineSpace
 
@@ -53,7 +59,7 @@ def _fixed_steps(field, y0, duration, settings: SimulationSettings, saveat):
     `ForwardMode` adjoint (forward-differentiable; cheap to compile), `throw=False`."""
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        _SOLVERS[settings.solver](),
+        diffrax_solver(settings),
         t0=0.0,
         t1=duration,
         dt0=duration / settings.fixed_steps,
@@ -71,19 +77,23 @@ def frame_end_forward(
 ):
     """$(\\varphi(T), \\dot\\varphi(T))$ of (2b) from rest at `frame_start`, by `settings.solver`
     with `settings.fixed_steps` equal steps and diffrax's `ForwardMode` adjoint (so that
-    `jax.jacfwd` works; reverse mode does not), and whether diffrax succeeded."""
+    `jax.jacfwd` works; reverse mode does not), and whether diffrax succeeded. With
+    `solver="duhamel"`: by `jboom._duhamel` (no time stepping; forward and reverse mode both
+    work), and whether its Picard iteration converged."""
     if settings.fixed_steps is None:
         raise ParameterError(
             "the forward-mode frame simulation needs equal steps: give "
             "SimulationSettings(fixed_steps=N) (e.g. jboom.fixed_steps_for(params, T, 40))."
         )
+    phi0 = frame_initial_angle(params, motion(0.0), frame_start)
+    if settings.solver == "duhamel":
+        return frame_end_state(params, motion, phi0, settings)
     torque_of = boom_torque_along(params, motion)
 
     def field(t, y, args):
         phi, phi_dot = y
         return phi_dot, frame_acceleration(params, phi, torque_of(t))
 
-    phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     duration = motion.duration
     sol = _fixed_steps(
         field, (phi0, jnp.zeros_like(phi0)), duration, settings, diffrax.SaveAt(t1=True)
@@ -308,7 +318,10 @@ def solve_zero_residual(
 
     if jacobian not in JACOBIANS:
         raise ParameterError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}.")
-    if jacobian == "sensitivity":
+    if simulation.solver == "duhamel":
+        # No time stepping to avoid: two reverse passes through the vectorised solution.
+        jac = jax.jacrev(constraint)
+    elif jacobian == "sensitivity":
 
         def jac(free):
             return residual_and_jacobian(free, params, manoeuvre, space, frame_start, simulation)[1]

@@ -57,5 +57,9 @@ def test_benchmark_criteria_smoke(tmp_path):
     for case in report["cases"]:
         assert case["jboom_converged"] and case["casadi_vm_success"]
         assert case["relative_difference"] < 1e-8
+    # The simulated case also runs jboom with the Duhamel end state: the same optimum.
+    simulated = report["cases"][1]
+    assert simulated["jboom_duhamel_converged"]
+    assert simulated["relative_difference_duhamel"] < 1e-8
     # The anatomy times the first case's problem: its minimise takes the same iterations.
     assert report["newton_anatomy"]["iterations"] == report["cases"][0]["jboom_iterations"]

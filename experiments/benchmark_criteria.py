@@ -21,9 +21,10 @@ median of 10 x `--repeats` calls of the executable. CasADi:
 IPOPT's solve time (the NLP built once, not counted), median of `--repeats` solves, with
 CasADi's virtual machine and with its C code compiled by gcc -O2 (`jit`). The two optima
 are compared in the criterion (matched accuracy: both discretisations are converged to far
-below the difference that would matter).
+below the difference that would matter). The process runs on one core unless
+`--all-cores` (see `PINNED`).
 
-    python experiments/benchmark_criteria.py [--repeats 5] [--out DIR] [--docs]
+    python experiments/benchmark_criteria.py [--repeats 5] [--out DIR] [--docs] [--all-cores]
 
 `--docs` writes the table into docs/performance.md. SMOKE=1 runs one small case, no C code.
 """
@@ -37,7 +38,15 @@ import sys
 import time
 from pathlib import Path
 
-import jax
+#: Both codes on one core unless `--all-cores`, set before JAX starts its threads (they inherit
+#: it): XLA's CPU runtime hands a small program's operations between threads, which costs a
+#: sub-millisecond solve up to a third of its time on this 2-core machine (docs/performance.md);
+#: IPOPT runs on one thread either way.
+PINNED = "--all-cores" not in sys.argv and hasattr(os, "sched_setaffinity")
+if PINNED:
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -154,7 +163,7 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
 def newton_anatomy(n_control, calls=400):
     """Where a simulation-free solve's time goes (torque rate, T = 1 s): the whole compiled
     `minimise`, the same number of bare Newton iterations (gradient, Hessian,
-    eigendecomposition; no line search, no bookkeeping), and each part alone, 100 times in a
+    Newton step; no line search, no bookkeeping), and each part alone, 100 times in a
     `fori_loop` (no dispatch). Best of `calls` calls, in microseconds."""
     from jboom._minimise import _newton_direction, minimise
 
@@ -182,12 +191,14 @@ def newton_anatomy(n_control, calls=400):
         return run
 
     hessian = jax.hessian(loss)(x0)
+    gradient = jax.grad(loss)(x0)
     programs = {
         "minimise": (lambda x: minimise(loss, x).x, x0, 1),
         "bare_newton": (bare_newton, x0, 1),
         "gradient": (hundred(jax.grad(loss)), x0, 100),
         # H @ y consumes the whole Hessian (a slice of it could let XLA drop tangents)
         "hessian": (hundred(lambda y: jax.hessian(loss)(y) @ y), x0, 100),
+        "newton_step": (hundred(lambda g: _newton_direction(hessian, g, 1e-12)), gradient, 100),
         "eigh": (hundred(lambda h: jnp.linalg.eigh(h)[1]), hessian, 100),
     }
     out = {"iterations": iterations}
@@ -211,7 +222,12 @@ def markdown(report) -> str:
         f"cores ({m['processor']}), Python {m['python']}, jax {m['jax']}, diffrax "
         f"{m['diffrax']}, casadi {m['casadi']}; git {report['provenance']['git_revision']}; "
         f"load average {report['load_average']:.1f} at the start; median of "
-        f"{report['repeats']} solves each (jboom: {JBOOM_REPEATS} x as many calls).",
+        f"{report['repeats']} solves each (jboom: {JBOOM_REPEATS} x as many calls); "
+        + (
+            "the process pinned to one core (both codes)."
+            if report["pinned"]
+            else "all cores (`--all-cores`)."
+        ),
         "",
         "| case | jboom's frame solver | jboom | IPOPT, CasADi VM | IPOPT, CasADi C | "
         "C / jboom | jboom iterations (IPOPT) | criterion difference |",
@@ -255,9 +271,10 @@ def markdown(report) -> str:
         f"Anatomy of the first row's solve (best of 400 calls): the whole `minimise` "
         f"({a['iterations']} Newton iterations) {a['minimise_us']:.0f} us; the same iterations "
         f"plus the last convergence test as bare Newton steps (gradient, Hessian, "
-        f"eigendecomposition; no line search) {a['bare_newton_us']:.0f} us; alone, inside a "
+        f"Newton step; no line search) {a['bare_newton_us']:.0f} us; alone, inside a "
         f"loop: gradient {a['gradient_us']:.1f} us, Hessian {a['hessian_us']:.1f} us, "
-        f"16 x 16 eigendecomposition {a['eigh_us']:.1f} us.",
+        f"Newton step from the 16 x 16 Hessian (Cholesky) {a['newton_step_us']:.1f} us "
+        f"(an eigendecomposition alone: {a['eigh_us']:.1f} us).",
     ]
     return "\n".join(lines)
 
@@ -267,6 +284,11 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=2 if SMOKE else 5)
     parser.add_argument("--out", type=Path, default=Path("results/benchmark_criteria"))
     parser.add_argument("--docs", action="store_true", help="Write the table into docs.")
+    parser.add_argument(
+        "--all-cores",
+        action="store_true",
+        help="Do not pin the process to one core (read before JAX starts, from sys.argv).",
+    )
     args = parser.parse_args(argv)
     load = os.getloadavg()[0]
     cases = CASES[:1] + CASES[2:3] if SMOKE else CASES
@@ -276,6 +298,7 @@ def main(argv=None):
         "cases": rows,
         "repeats": args.repeats,
         "load_average": load,
+        "pinned": PINNED,
         "newton_anatomy": newton_anatomy(n_control),
         "machine": machine(),
         "provenance": provenance(),

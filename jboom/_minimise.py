@@ -117,8 +117,27 @@ def _modified_eigh(hessian, floor):
 
 
 def _newton_direction(hessian, grad, floor):
-    vectors, magnitude = _modified_eigh(hessian, floor)
-    return -vectors @ ((vectors.T @ grad) / magnitude)
+    """$-|H|_\\epsilon^{-1} g$: the exact Newton step by a Cholesky factorisation where $H$
+    is positive definite and well conditioned (the usual case near an optimum; about ten
+    times cheaper than an eigendecomposition for $n = 16$), the floored eigendecomposition
+    otherwise.
+
+    The Cholesky step $d = -H^{-1} g$ is taken when the factorisation succeeds and the step's
+    Rayleigh quotient $d^\\top H d / d^\\top d$ (a weighted mean of the eigenvalues that the
+    step is made of) is at least $\\epsilon \\lVert H\\rVert_F \\ge \\epsilon\\lambda_{max}$; a
+    step dominated by eigenvalues below the floor (or an indefinite $H$) takes the
+    eigendecomposition."""
+    hessian = 0.5 * (hessian + hessian.T)
+    factor = jnp.linalg.cholesky(hessian)  # NaN where H is not positive definite
+    step = -jax.scipy.linalg.cho_solve((factor, True), grad)
+    rayleigh = step @ (hessian @ step) / (step @ step)
+    definite = jnp.all(jnp.isfinite(step)) & (rayleigh >= floor * jnp.linalg.norm(hessian))
+
+    def by_eigh():
+        vectors, magnitude = _modified_eigh(hessian, floor)
+        return -vectors @ ((vectors.T @ grad) / magnitude)
+
+    return jax.lax.cond(definite, lambda: step, by_eigh)
 
 
 def scale_by_modified_newton(
@@ -168,6 +187,7 @@ class _Carry(NamedTuple):
     x: jax.Array
     opt_state: optax.OptState
     direction: jax.Array  # the modified Newton step at x (Newton) or a placeholder (L-BFGS)
+    curvature: jax.Array  # the Hessian (or curvature) behind `direction`; (0, 0) for L-BFGS
     value: jax.Array
     grad: jax.Array
     decrement: jax.Array
@@ -214,21 +234,34 @@ def minimise(
         def to_x(y):
             return y
 
+        def newton_step(grad, hess):
+            # The step is computed once per iterate (one factorisation) and carried.
+            direction = _newton_direction(hess, grad, floor)
+            return jnp.sqrt(jnp.maximum(-grad @ direction, 0.0)), direction
+
         if derivatives is None:
 
-            def gradient_and_curvature(y, opt_state):
-                return optax.tree.get(opt_state, "grad"), jax.hessian(objective)(y)
+            def derivatives_at(y, opt_state, previous):
+                """The line search's gradient; the Hessian only if the iterate has not
+                converged by the decrement with the last Hessian (`previous`)."""
+                grad = optax.tree.get(opt_state, "grad")
+                decrement, direction = newton_step(grad, previous)
+
+                def fresh():
+                    hess = jax.hessian(objective)(y)
+                    return (hess, *newton_step(grad, hess))
+
+                hess, decrement, direction = jax.lax.cond(
+                    decrement <= settings.gtol, lambda: (previous, decrement, direction), fresh
+                )
+                return grad, hess, decrement, direction
 
         else:
 
-            def gradient_and_curvature(y, opt_state):
-                del opt_state
-                return derivatives(y)
-
-        def decrement_of(grad, hess):
-            # The step is computed once per iterate (one eigendecomposition) and carried.
-            direction = _newton_direction(hess, grad, floor)
-            return jnp.sqrt(jnp.maximum(-grad @ direction, 0.0)), direction
+            def derivatives_at(y, opt_state, previous):
+                del opt_state, previous
+                grad, hess = derivatives(y)
+                return grad, hess, *newton_step(grad, hess)
 
     else:
         h0 = jax.hessian(fun)(x0) if hessian is None else hessian
@@ -251,12 +284,9 @@ def minimise(
             del direction
             return optimiser.update(grad, opt_state, z, value=value, grad=grad, value_fn=objective)
 
-        def gradient_and_curvature(z, opt_state):
-            return optax.tree.get(opt_state, "grad"), jnp.zeros((0, 0), z.dtype)
-
-        def decrement_of(grad, hess):
-            del hess
-            return jnp.linalg.norm(grad), jnp.zeros((0,), grad.dtype)
+        def derivatives_at(z, opt_state, previous):
+            grad = optax.tree.get(opt_state, "grad")
+            return grad, previous, jnp.linalg.norm(grad), jnp.zeros((0,), grad.dtype)
 
     if derivatives is None:
         v0, g0 = jax.value_and_grad(objective)(start)
@@ -268,7 +298,10 @@ def minimise(
     else:
         v0 = objective(start)
         g0, h0_current = derivatives(start)
-    d0, direction0 = decrement_of(g0, h0_current)
+    if settings.method == "newton":
+        d0, direction0 = newton_step(g0, h0_current)
+    else:
+        d0, direction0 = jnp.linalg.norm(g0), jnp.zeros((0,), g0.dtype)
     n_history = settings.max_iterations + 1
     nan = jnp.full((n_history,), jnp.nan, dtype=v0.dtype)
     zero = jnp.asarray(0)
@@ -277,8 +310,7 @@ def minimise(
         updates, opt_state = step(c.grad, c.opt_state, c.x, c.value, c.direction)
         x = optax.apply_updates(c.x, updates)
         new_value = optax.tree.get(opt_state, "value")
-        new_grad, hess = gradient_and_curvature(x, opt_state)
-        decrement, direction = decrement_of(new_grad, hess)
+        new_grad, hess, decrement, direction = derivatives_at(x, opt_state, c.curvature)
         it = c.it + 1
         improved = new_value < c.best
         since_best = jnp.where(improved, 0, c.since_best + 1)
@@ -286,6 +318,7 @@ def minimise(
             x=x,
             opt_state=opt_state,
             direction=direction,
+            curvature=hess,
             value=new_value,
             grad=new_grad,
             decrement=decrement,
@@ -301,6 +334,7 @@ def minimise(
         x=start,
         opt_state=optimiser.init(start),
         direction=direction0,
+        curvature=h0_current,
         value=v0,
         grad=g0,
         decrement=d0,

@@ -122,6 +122,52 @@ def test_minimise_solves_ill_conditioned_quadratic():
         np.testing.assert_allclose(np.asarray(result.x), x_star, rtol=1e-6, atol=1e-12)
 
 
+def test_newton_step_by_cholesky_or_floored_eigendecomposition():
+    """The modified Newton step: the exact step (numpy's solve) where H is positive definite,
+    and where it is indefinite the step with the eigenvalues' magnitudes (numpy's eigh), a
+    descent direction; a nearly singular H (condition 1e14 > 1/floor) takes the floored
+    eigendecomposition."""
+    from jboom._minimise import _newton_direction
+
+    rng = np.random.default_rng(7)
+    q, _ = np.linalg.qr(rng.normal(size=(8, 8)))
+    g = rng.normal(size=8)
+    definite = q @ np.diag(np.logspace(0, 4, 8)) @ q.T
+    np.testing.assert_allclose(
+        _newton_direction(jnp.asarray(definite), g, 1e-12),
+        -np.linalg.solve(definite, g),
+        rtol=1e-10,
+    )
+    eigenvalues = np.array([-3.0, -1.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0])
+    indefinite = q @ np.diag(eigenvalues) @ q.T
+    step = np.asarray(_newton_direction(jnp.asarray(indefinite), g, 1e-12))
+    expected = -q @ ((q.T @ g) / np.abs(eigenvalues))
+    np.testing.assert_allclose(step, expected, rtol=1e-10)
+    assert g @ step < 0
+    # Positive definite, but one eigenvalue below the floor: floored to 1e-12 (the others are
+    # resolved to about eps / 1e-9 = 2e-7 relative, hence the tolerance).
+    eigenvalues = np.array([1e-14, 1e-9, 1e-7, 1e-5, 1e-3, 1e-2, 1e-1, 1.0])
+    singular = q @ np.diag(eigenvalues) @ q.T
+    floored = np.maximum(eigenvalues, 1e-12)
+    np.testing.assert_allclose(
+        _newton_direction(jnp.asarray(singular), g, 1e-12),
+        -q @ ((q.T @ g) / floored),
+        rtol=1e-5,
+    )
+
+
+def test_newton_converged_by_the_last_hessian_reports_its_decrement():
+    """The Hessian is computed only while the decrement with the last one exceeds gtol: on
+    a quadratic, one step reaches the minimiser and the second iterate's test reuses the
+    Hessian (the decrement is then at round-off)."""
+    a = np.diag([1.0, 10.0, 100.0])
+    b = np.array([1.0, -2.0, 3.0])
+    result = jboom.minimise(lambda x: 0.5 * x @ a @ x - b @ x, jnp.zeros(3))
+    assert bool(result.converged) and int(result.iterations) == 1
+    assert float(result.decrement) < 1e-12
+    np.testing.assert_allclose(np.asarray(result.x), np.linalg.solve(a, b), rtol=1e-14)
+
+
 def test_second_call_does_not_retrace():
     space = jboom.SplineSpace(n_control=12)
     traced = eqx.filter_jit(eqx.debug.assert_max_traces(solve_motion, max_traces=1))

@@ -20,6 +20,8 @@ __all__ = ["MODES", "OptimizeConfig", "load_config_file"]
 
 #: What the trajectory commands: the boom angle (the paper) or the cylinder's relative angle.
 MODES = ("boom", "cylinder")
+#: `frame_solver`'s choices (`SimulationSettings.solver` for the criterion's simulation).
+FRAME_SOLVERS = ("dopri8", "duhamel")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +45,10 @@ class OptimizeConfig:
     `max_rod_force` (N) bound $|\\dot\\alpha|$, $|M|$ and $|F_1|$ (`None`: no bound);
     `constraint_method` (`"auto"`, `"augmented_lagrangian"` or `"sqp"`) solves them
     (`MotionConstraints.method`: `"auto"` takes SQP for the zero-residual condition alone).
+    `frame_solver` integrates the criterion's frame simulation: `"dopri8"` (equal diffrax
+    Dopri8 steps, 20 per frame period) or `"duhamel"` (the end state by variation of
+    constants, `SimulationSettings(solver="duhamel")`: boom mode, `residual` as the only
+    simulated term, or none; faster to compile and to run).
     `gtol` of `None` means 1e-8, or 1e-6 when a term needs the simulation (the optimum's value
     is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below the simulation's
     accuracy, while its round-off keeps the decrement from reaching 1e-8).
@@ -80,6 +86,7 @@ class OptimizeConfig:
     max_torque: float | None = None
     max_rod_force: float | None = None
     constraint_method: str = "auto"
+    frame_solver: str = "dopri8"
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -100,6 +107,12 @@ class OptimizeConfig:
                 if value not in CONSTRAINED_METHODS:
                     raise ParameterError(
                         f"constraint_method must be one of {CONSTRAINED_METHODS}, got {value!r}."
+                    )
+                continue
+            if field.name == "frame_solver":
+                if value not in FRAME_SOLVERS:
+                    raise ParameterError(
+                        f"frame_solver must be one of {FRAME_SOLVERS}, got {value!r}."
                     )
                 continue
             if field.name == "mode":
@@ -239,12 +252,22 @@ class OptimizeConfig:
                 raise ParameterError(f"the weight of {name!r} must be a number, got {value!r}.")
         weights = {"torque": 1.0, **self.weights}
         steps = fixed_steps_for(self.parameters(), self.duration)
-        return WeightedCriterion(
+        criterion = WeightedCriterion(
             weights,
             self.rate_weight,
             frame_start=self.frame_start,
-            simulation=SimulationSettings(fixed_steps=steps),
+            simulation=SimulationSettings(fixed_steps=steps, solver=self.frame_solver),
         )
+        if self.frame_solver == "duhamel" and (
+            self.mode != "boom" or criterion.simulated_terms not in ((), ("residual",))
+        ):
+            raise ParameterError(
+                "frame_solver 'duhamel' gives the frame's end state in boom mode only, for a "
+                "criterion whose only simulated term is 'residual' (got mode "
+                f"{self.mode!r}, simulated terms {list(criterion.simulated_terms)}); use "
+                "frame_solver 'dopri8'."
+            )
+        return criterion
 
     def effective_gtol(self) -> float:
         if self.gtol is not None:

@@ -191,6 +191,14 @@ def _model_options(function):
     "(docs/constraints.md).",
 )
 @click.option(
+    "--frame-solver",
+    type=click.Choice(["dopri8", "duhamel"]),
+    default="dopri8",
+    help="The criterion's frame simulation: equal Dopri8 steps (diffrax), or the end state by "
+    "variation of constants (duhamel: boom mode, --weight residual as the only simulated "
+    "term; faster to compile and run; docs/criteria.md).",
+)
+@click.option(
     "--monotone/--no-monotone",
     default=False,
     help="No reverse motion: monotone spline control points, so alpha never passes its ends.",

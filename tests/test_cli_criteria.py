@@ -71,9 +71,29 @@ def test_residual_weight_removes_the_residual_vibration(tmp_path):
     assert weighted["rms_torque"] < 1.001 * plain["rms_torque"]
 
 
+def test_residual_weight_with_the_duhamel_frame_solver(tmp_path):
+    """`--frame-solver duhamel`: the optimum's criterion, $S\\sqrt{(M_{rms}/S)^2 +
+    w (A_{res}/d)^2}$, agrees with its RMS torque and the residual amplitude of the summary's
+    own (adaptive diffrax) simulation to 1e-8, and the residual falls as with Dopri8 steps."""
+    plain = _run(tmp_path, "--frame-start", "equilibrium", "--n-control", "12")
+    summary = _run(
+        tmp_path,
+        *("--frame-start", "equilibrium", "--n-control", "12"),
+        *("--weight", "residual=100", "--frame-solver", "duhamel"),
+    )
+    s, d = 41202.0, 41202.0 / (5e5 * 4.0)
+    residual = math.radians(summary["residual_amplitude"]) / d
+    expected = s * math.sqrt((summary["rms_torque"] / s) ** 2 + 100.0 * residual**2)
+    assert summary["criterion"] == pytest.approx(expected, rel=1e-8)
+    assert summary["residual_amplitude"] < 1e-2 * plain["residual_amplitude"]
+    assert summary["rms_torque"] < 1.001 * plain["rms_torque"]
+
+
 @pytest.mark.parametrize(
     "args,needle",
     [
+        (["--frame-solver", "duhamel", "--weight", "deflection=1"], "duhamel"),
+        (["--frame-solver", "rk4"], "rk4"),
         (["--rate-weight", "-0.1"], "rate_weight"),
         (["--rate-weight", "nan"], "rate_weight"),
         (["--weight", "vibration=1"], "vibration"),

@@ -150,3 +150,29 @@ def test_duhamel_refuses_what_needs_the_frame_history(use):
                 {"torque": 1.0, "deflection": 1.0}, simulation=settings
             )
             criterion.loss(params, motion)
+
+
+@pytest.mark.slow  # about 30 s: compiles both SQP solves
+def test_zero_residual_sqp_with_duhamel_satisfies_kkt_of_the_reference():
+    """The zero-residual condition by SQP with the Duhamel end state (constraint Jacobian by
+    reverse mode): the scipy reference (DOP853 at rtol 1e-13) finds the frame at rest in
+    equilibrium (scaled residual below 1e-9) and the reference gradient of the RMS torque in
+    the span of the constraint's Jacobian (KKT) to 1e-6; the default SQP (Dopri8 steps, the
+    transition matrix) has the same optimum to 1e-9."""
+    params, manoeuvre, space, settings = _setup(5e5, 1.0)
+    results = {}
+    for name, simulation in (("duhamel", settings), ("dopri8", None)):
+        constraints = jboom.MotionConstraints(zero_residual=True, simulation=simulation)
+        results[name] = jboom.optimise_motion(
+            params, manoeuvre, space, constraints=constraints, frame_start="equilibrium"
+        )
+    x = np.asarray(space.free_part(results["duhamel"].motion.coefficients))
+    ref = Reference(5e5, 1.0, "equilibrium")
+    value, jac = ref.constraint(x)
+    assert np.linalg.norm(value) < 1e-9
+    _, gradient = ref.loss(x)
+    multipliers, *_ = np.linalg.lstsq(jac.T, -gradient, rcond=None)
+    assert np.linalg.norm(gradient + jac.T @ multipliers) <= 1e-6 * np.linalg.norm(gradient)
+    np.testing.assert_allclose(
+        float(results["duhamel"].criterion), float(results["dopri8"].criterion), rtol=1e-9
+    )

@@ -16,8 +16,10 @@ rest-to-rest motion's control points):
   "duhamel")`, `jboom._duhamel`: no time stepping; the same Newton method, the residual's
   Jacobian by reverse mode).
 
-jboom: `jax.jit(solve_motion)` compiled ahead of time once (`.lower().compile()`), then the
-median of 10 x `--repeats` calls of the executable. CasADi:
+jboom: `jax.jit(solve_motion)` compiled ahead of time (`.lower().compile()`), then the
+median of 10 x `--repeats` calls of the executable; compiled twice, with the stiffness as its
+only argument (as CasADi's NLP takes it) and with every parameter and the manoeuvre as
+arguments. CasADi:
 IPOPT's solve time (the NLP built once, not counted), median of `--repeats` solves, with
 CasADi's virtual machine and with its C code compiled by gcc -O2 (`jit`). The two optima
 are compared in the criterion (matched accuracy: both discretisations are converged to far
@@ -50,6 +52,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -87,21 +90,33 @@ def _median_time(fn, repeats):
 
 
 def _jboom_solve(params, manoeuvre, space, criterion, repeats):
-    """Compile `solve_motion` ahead of time, then the median time of `repeats` calls."""
+    """Compile `solve_motion` ahead of time twice, then the median time of `repeats` calls of
+    each: with the stiffness as the executable's only argument (the rest constants, as in
+    CasADi's NLP, whose only parameters are the stiffness and the end equilibrium it gives),
+    and with every parameter and the manoeuvre as arguments (one executable for any case)."""
     settings = jboom.MinimiseSettings()
     # Compiled ahead of time: the call runs the executable without jit's dispatch (the
     # tracing-cache lookup and pytree flattening cost 0.1-0.3 ms, as much as a whole
     # simulation-free solve), as IPOPT's time excludes building the NLP.
     start = time.perf_counter()
-    solve = (
+
+    def at_stiffness(stiffness):
+        case = eqx.tree_at(lambda p: p.stiffness, params, stiffness)
+        return jboom.solve_motion(case, manoeuvre, space, criterion, settings)
+
+    solve = jax.jit(at_stiffness).lower(params.stiffness).compile()
+    jax.block_until_ready(solve(params.stiffness))
+    compile_seconds = time.perf_counter() - start
+    seconds, result = _median_time(lambda: solve(params.stiffness), repeats)
+    general = (
         jax.jit(lambda p, m: jboom.solve_motion(p, m, space, criterion, settings))
         .lower(params, manoeuvre)
         .compile()
     )
-    jax.block_until_ready(solve(params, manoeuvre))
-    compile_seconds = time.perf_counter() - start
-    seconds, result = _median_time(lambda: solve(params, manoeuvre), repeats)
-    return seconds, compile_seconds, result
+    jax.block_until_ready(general(params, manoeuvre))
+    general_seconds, general_result = _median_time(lambda: general(params, manoeuvre), repeats)
+    assert abs(float(general_result.criterion) / float(result.criterion) - 1) < 1e-12
+    return seconds, general_seconds, compile_seconds, result
 
 
 def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
@@ -123,10 +138,11 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
                 {"torque": 1.0, "residual": weight},
                 simulation=jboom.SimulationSettings(fixed_steps=steps, solver=solver),
             )
-        seconds, compile_seconds, result = _jboom_solve(
+        seconds, general_seconds, compile_seconds, result = _jboom_solve(
             params, manoeuvre, space, criterion, JBOOM_REPEATS * repeats
         )
         row[f"{prefix}_seconds"] = seconds
+        row[f"{prefix}_all_arguments_seconds"] = general_seconds
         row[f"{prefix}_compile_seconds"] = compile_seconds
         row[f"{prefix}_criterion"] = float(result.criterion)
         row[f"{prefix}_iterations"] = int(result.iterations)
@@ -230,8 +246,9 @@ def markdown(report) -> str:
         ),
         "",
         "| case | jboom's frame solver | jboom | IPOPT, CasADi VM | IPOPT, CasADi C | "
-        "C / jboom | jboom iterations (IPOPT) | criterion difference |",
-        "|---|---|---|---|---|---|---|---|",
+        "C / jboom | jboom, all arguments (C / it) | jboom iterations (IPOPT) | "
+        "criterion difference |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     solvers = {"jboom": "none (simulation-free)", "jboom_duhamel": "Duhamel end state"}
     for r in report["cases"]:
@@ -244,10 +261,13 @@ def markdown(report) -> str:
             has_c = "casadi_c_seconds" in r
             c_time = f"{r['casadi_c_seconds'] * 1e3:.1f} ms" if has_c else "-"
             ratio = f"**{r[f'ratio_casadi_c_over_{prefix}']:.1f}x**" if has_c else "-"
+            general = r[f"{prefix}_all_arguments_seconds"]
+            general_ratio = f" ({r['casadi_c_seconds'] / general:.1f}x)" if has_c else ""
             suffix = prefix.removeprefix("jboom")
             lines.append(
                 f"| {r['case']} | {solver} | {r[f'{prefix}_seconds'] * 1e3:.2f} ms | "
                 f"{r['casadi_vm_seconds'] * 1e3:.1f} ms | {c_time} | {ratio} | "
+                f"{general * 1e3:.2f} ms{general_ratio} | "
                 f"{r[f'{prefix}_iterations']} ({r['casadi_vm_iterations']}) | "
                 f"{r[f'relative_difference{suffix}']:.1e} |"
             )
@@ -261,7 +281,11 @@ def markdown(report) -> str:
         "",
         "C / jboom is IPOPT's solve time with CasADi's compiled C code over jboom's compiled "
         "solve (above 1: jboom is faster); CasADi integrates the frame by the same number of "
-        "DOP853 steps in every simulated row. jboom's one-off compilations took "
+        'DOP853 steps in every simulated row. "jboom" is the executable whose only argument '
+        "is the stiffness, as CasADi's NLP has the stiffness (and the end equilibrium it "
+        "gives) as its only parameters and every other value as a constant of its graph; "
+        '"all arguments" takes every parameter and the manoeuvre (one executable for any '
+        "case). jboom's one-off compilations (the first) took "
         + ", ".join(compiles)
         + " (in the table's order).",
     ]

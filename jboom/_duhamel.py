@@ -33,10 +33,12 @@ iterations).
 
 Panel size: `panels_for(fixed_steps, n_intervals)` makes every panel at most five of the equal
 steps that `jboom.fixed_steps_for` would take (a quarter of a frame period at its default 20
-steps per period), with 16 nodes each; the Gauss rule then integrates the oscillating
-integrand to round-off (the interpolant's error on a quarter period is of order
-$(\\pi/4)^{16}/16! \\approx 10^{-15}$). Checked against scipy's DOP853 at rtol 1e-13
-(tests/test_duhamel.py).
+steps per period), with 8 nodes each. The end state needs only the panels' Gauss totals,
+exact to degree 15, whose error on a quarter period is of order
+$(\\pi/4)^{16}/16! \\approx 10^{-15}$. The running integrals at the nodes (degree 7,
+$(\\pi/4)^{8}/8! \\approx 4\\cdot10^{-6}$ relative) enter only through the small gravity term
+$w\\cos\\varphi$. Measured: 8 nodes agree with 16 to 6e-13 static deflections (T up to 5 s),
+and the end state with scipy's DOP853 at rtol 1e-13 to 1.2e-11 (tests/test_duhamel.py).
 """
 
 from __future__ import annotations

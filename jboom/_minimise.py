@@ -19,6 +19,11 @@ steps stall. Two methods use curvature instead:
 Convergence, for both: the Newton decrement $\\lambda = (\\nabla f^\\top |H|^{-1} \\nabla f)^{1/2}$
 (with $H$ current for Newton, $H_0$ for L-BFGS, where $\\lambda = \\|\\nabla_z f\\|$) is at most
 `gtol`. Since $f - f^* \\approx \\lambda^2/2$, this is independent of the scaling of $x$.
+Newton first tests a new iterate with the last Hessian and computes the current one only if
+that test fails, so the converged iterate's Hessian is never evaluated (near the optimum
+the two decrements differ at the order of the last step). The step itself is a Cholesky
+solve where $H$ is positive definite and well conditioned (`_newton_direction`), the
+floored eigendecomposition otherwise.
 """
 
 from __future__ import annotations

@@ -266,7 +266,8 @@ def solve_zero_residual(
     CasADi took 39 ms, against 43 ms when CasADi took 28 ms) or `"forward"` (`jax.jacfwd` through `frame_end_forward`); the
     constraint itself (the line search's trial points) always by `frame_end_forward`. Pure
     (jit/vmap-friendly), no checks: the criterion must not need a simulation
-    (`criterion.needs_simulation`).
+    (`criterion.needs_simulation`). With `simulation.solver == "duhamel"` the constraint is
+    the Duhamel end state and its Jacobian reverse mode through it, whatever `jacobian`.
 
     A monotone `space` without `initial_free` starts from the optimum of the same problem
     without `monotone` (a first SQP solve), projected onto the monotone set by `free_part`;

@@ -132,17 +132,24 @@ def _newton_direction(hessian, grad, floor):
     step is made of) is at least $\\epsilon \\lVert H\\rVert_F \\ge \\epsilon\\lambda_{max}$; a
     step dominated by eigenvalues below the floor (or an indefinite $H$) takes the
     eigendecomposition."""
-    hessian = 0.5 * (hessian + hessian.T)
-    factor = jnp.linalg.cholesky(hessian)  # NaN where H is not positive definite
-    step = -jax.scipy.linalg.cho_solve((factor, True), grad)
-    rayleigh = step @ (hessian @ step) / (step @ step)
-    definite = jnp.all(jnp.isfinite(step)) & (rayleigh >= floor * jnp.linalg.norm(hessian))
+    step, definite = _cholesky_step(hessian, grad, floor)
 
     def by_eigh():
         vectors, magnitude = _modified_eigh(hessian, floor)
         return -vectors @ ((vectors.T @ grad) / magnitude)
 
     return jax.lax.cond(definite, lambda: step, by_eigh)
+
+
+def _cholesky_step(hessian, grad, floor):
+    """The exact Newton step $-H^{-1} g$ by Cholesky, and whether `_newton_direction` takes it
+    (the factorisation succeeded and the step's Rayleigh quotient is at least
+    $\\epsilon\\lVert H\\rVert_F$)."""
+    hessian = 0.5 * (hessian + hessian.T)
+    factor = jnp.linalg.cholesky(hessian)  # NaN where H is not positive definite
+    step = -jax.scipy.linalg.cho_solve((factor, True), grad)
+    rayleigh = step @ (hessian @ step) / (step @ step)
+    return step, jnp.all(jnp.isfinite(step)) & (rayleigh >= floor * jnp.linalg.norm(hessian))
 
 
 def scale_by_modified_newton(
@@ -250,7 +257,12 @@ def minimise(
                 """The line search's gradient; the Hessian only if the iterate has not
                 converged by the decrement with the last Hessian (`previous`)."""
                 grad = optax.tree.get(opt_state, "grad")
-                decrement, direction = newton_step(grad, previous)
+                # The test with the last Hessian by its Cholesky step alone (no
+                # eigendecomposition: under vmap both branches of a cond run).
+                direction, definite = _cholesky_step(previous, grad, floor)
+                decrement = jnp.where(
+                    definite, jnp.sqrt(jnp.maximum(-grad @ direction, 0.0)), jnp.inf
+                )
 
                 def fresh():
                     hess = jax.hessian(objective)(y)

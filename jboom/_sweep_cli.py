@@ -77,6 +77,12 @@ def _value(name: str, text: str):
 )
 @click.option("--rate-weight", type=float, help="delta (s) in the torque term [default: 0].")
 @click.option(
+    "--frame-solver",
+    type=click.Choice(["dopri8", "duhamel"]),
+    help="The criterion's frame simulation, as for `jboom optimize`: equal Dopri8 steps, or "
+    "the end state by variation of constants (--weight residual alone) [default: dopri8].",
+)
+@click.option(
     "--config",
     "config_file",
     type=click.Path(dir_okay=False, path_type=Path),

@@ -62,6 +62,7 @@ FIXED_ONLY = (
     "gtol",
     "weights",
     "rate_weight",
+    "frame_solver",
 )
 #: Settings of the runner itself, with defaults.
 RUNNER_DEFAULTS = {"chunk_size": 64, "steps_per_period": 16, "min_steps": 64, "n_save": 0}
@@ -234,7 +235,7 @@ class SweepConfig:
             {"torque": 1.0, **base.weights},
             base.rate_weight,
             frame_start=base.frame_start,
-            simulation=SimulationSettings(fixed_steps=steps),
+            simulation=SimulationSettings(fixed_steps=steps, solver=base.frame_solver),
         )
 
     def space(self):

@@ -176,3 +176,52 @@ def test_zero_residual_sqp_with_duhamel_satisfies_kkt_of_the_reference():
     np.testing.assert_allclose(
         float(results["duhamel"].criterion), float(results["dopri8"].criterion), rtol=1e-9
     )
+
+
+def test_sweep_config_passes_the_frame_solver():
+    """A sweep's fixed `frame_solver = "duhamel"` reaches the criterion of every point (and a
+    criterion it does not apply to is refused, as for `jboom optimize`)."""
+    from jboom._sweep_runner import sweep_config_from_mapping
+
+    config = sweep_config_from_mapping(
+        {"stiffness": "1e5:1e6:3", "weights": {"residual": 1.0}, "frame_solver": "duhamel"}
+    )
+    assert config.criterion().simulation.solver == "duhamel"
+    with pytest.raises(jboom.ParameterError, match="duhamel"):
+        sweep_config_from_mapping(
+            {"stiffness": "1e5:1e6:3", "weights": {"deflection": 1.0}, "frame_solver": "duhamel"}
+        ).base()
+
+
+@pytest.mark.slow  # about a minute: the batch's final measures compile diffrax's simulation
+def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
+    """`solve_batch` of torque + residual with the Duhamel end state over three stiffness
+    values: every lane converges, and its criterion $S\\sqrt{(M_{rms}/S)^2 +
+    (A_{res}/d)^2}$ agrees with scipy's DOP853 evaluation of its own optimum to 1e-9."""
+    from scipy_frame import reference
+
+    from jboom._sweep import FrameSettings, broadcast_batch, solve_batch
+
+    stiffness = np.array([2e5, 5e5, 1.2e6])
+    space = jboom.SplineSpace(n_control=10)
+    steps = jboom.fixed_steps_for(jboom.BoomParameters(stiffness=stiffness), 1.0)
+    criterion = jboom.WeightedCriterion(
+        {"torque": 1.0, "residual": 1.0},
+        simulation=jboom.SimulationSettings(solver="duhamel", fixed_steps=steps),
+    )
+    batched = solve_batch(
+        broadcast_batch(jboom.BoomParameters(stiffness=stiffness)),
+        broadcast_batch(jboom.Manoeuvre(), stiffness.size),
+        criterion,
+        space,
+        jboom.MinimiseSettings(gtol=1e-6),
+        FrameSettings(max_steps=1024),
+    )
+    assert np.all(np.asarray(batched.converged))
+    s = float(jboom.BoomParameters().static_moment)
+    for i, c in enumerate(stiffness):
+        motion = jboom.BoomMotion(jnp.asarray(batched.coefficients[i]), 1.0, space.degree)
+        ref = reference(motion, c, "zero", 201)
+        d = s / (4.0 * c)
+        expected = s * np.hypot(ref["rms_torque"] / s, ref["residual_amplitude"] / d)
+        assert float(batched.criterion[i]) == pytest.approx(expected, rel=1e-9)

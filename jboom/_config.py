@@ -241,7 +241,7 @@ class OptimizeConfig:
     def criterion(self):
         """The `WeightedCriterion` (simulated terms use equal steps, 20 per frame period)."""
         from ._criteria import WeightedCriterion
-        from ._simulation import SimulationSettings, fixed_steps_for
+        from ._simulation import equal_step_settings, fixed_steps_for
 
         if not isinstance(self.weights, dict):
             raise ParameterError(
@@ -256,7 +256,9 @@ class OptimizeConfig:
             weights,
             self.rate_weight,
             frame_start=self.frame_start,
-            simulation=SimulationSettings(fixed_steps=steps, solver=self.frame_solver),
+            simulation=equal_step_settings(
+                self.parameters(), self.duration, steps, self.frame_solver
+            ),
         )
         if self.frame_solver == "duhamel" and (
             self.mode != "boom" or criterion.simulated_terms not in ((), ("residual",))

@@ -53,13 +53,50 @@ from ._dynamics import boom_torque
 from ._parameters import BoomParameters
 from ._trajectory import BoomMotion
 
-__all__ = ["DUHAMEL_NODES", "frame_end_duhamel", "panels_for"]
+__all__ = [
+    "DUHAMEL_NODES",
+    "MAX_PICARD_ITERATIONS",
+    "frame_end_duhamel",
+    "panels_for",
+    "picard_iterations_for",
+]
 
 #: Gauss-Legendre nodes per panel.
 DUHAMEL_NODES = 8
 #: Equal solver steps (of `fixed_steps_for`) per panel at most: a quarter of a frame period at
 #: 20 steps per period.
 _STEPS_PER_PANEL = 5
+
+
+#: Most Picard iterations `picard_iterations_for` asks for.
+MAX_PICARD_ITERATIONS = 40
+
+
+def picard_iterations_for(params: BoomParameters, duration, tolerance: float = 1e-13) -> int:
+    """Picard iterations that make the bound $q^n/n!$ on the iteration's relative error at
+    most `tolerance` (concrete values; the largest over a batch), with the contraction
+    estimate $q = \\omega T\\, w \\sin\\varphi_{max}/(c l_2^2)$ and
+    $\\varphi_{max} = |\\varphi_0| + 2(S + w)/(c l_2^2)$ (twice the static deflection under
+    the largest torque: the frame's dynamic overshoot), capped at $\\pi/2$. At least 4;
+    `MAX_PICARD_ITERATIONS + 1` where even that many would not do (a base too soft for the
+    method: use a time-stepping solver). Conservative: the paper's case gets 5, where 3
+    reach round-off (tests/test_duhamel.py)."""
+    p = jax.tree.map(np.asarray, params)
+    stiffness, inertia = p.frame_spring_stiffness, p.frame_inertia
+    gravity = np.abs(p.frame_gravity_moment)
+    angle = np.abs(p.frame_rest_angle) + 2 * (np.abs(p.static_moment) + gravity) / stiffness
+    omega = np.sqrt(stiffness / inertia)
+    q = float(
+        np.max(
+            omega * np.max(duration) * gravity * np.sin(np.minimum(angle, np.pi / 2)) / stiffness
+        )
+    )
+    bound = 1.0
+    for n in range(1, MAX_PICARD_ITERATIONS + 1):
+        bound *= q / n
+        if n >= 4 and bound <= tolerance:
+            return n
+    return MAX_PICARD_ITERATIONS + 1
 
 
 def panels_for(fixed_steps: int, n_intervals: int) -> int:

@@ -36,7 +36,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._duhamel import frame_end_duhamel, panels_for
+from ._duhamel import (
+    MAX_PICARD_ITERATIONS,
+    frame_end_duhamel,
+    panels_for,
+    picard_iterations_for,
+)
 from ._dynamics import (
     boom_torque,
     cylinder_length,
@@ -87,7 +92,9 @@ class SimulationSettings(eqx.Module):
       \\dot\\varphi(T))$: the `residual` term of a `WeightedCriterion` (alone among the
       simulated terms) and the zero-residual end condition's forward simulation; anything
       that needs the frame's history (`simulate`, the other frame terms, cylinder mode)
-      raises `ParameterError`.
+      raises `ParameterError`. `picard_iterations` (default 8) is its number of Picard
+      iterations (`jboom._duhamel.picard_iterations_for` sizes it from the parameters, as
+      `jboom optimize` and `jboom sweep` do); too few are reported as a failed simulation.
     """
 
     rtol: float = eqx.field(static=True, default=1e-10)
@@ -95,10 +102,15 @@ class SimulationSettings(eqx.Module):
     max_steps: int = eqx.field(static=True, default=100_000)
     solver: str = eqx.field(static=True, default="dopri8")
     fixed_steps: int | None = eqx.field(static=True, default=None)
+    picard_iterations: int = eqx.field(static=True, default=8)
 
     def __check_init__(self):
         if self.solver not in SOLVERS:
             raise ParameterError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}.")
+        if not (isinstance(self.picard_iterations, int) and self.picard_iterations >= 1):
+            raise ParameterError(
+                f"picard_iterations must be an integer >= 1, got {self.picard_iterations!r}."
+            )
         if self.solver == "duhamel" and self.fixed_steps is None:
             raise ParameterError(
                 "solver='duhamel' sizes its Gauss panels from fixed_steps: give "
@@ -139,6 +151,25 @@ def diffrax_solver(settings: SimulationSettings):
     return _SOLVERS[settings.solver]()
 
 
+def equal_step_settings(params: BoomParameters, duration, fixed_steps: int, solver: str):
+    """`SimulationSettings` with `fixed_steps` and `solver` for the frame of `params` over
+    `duration` (concrete values, e.g. a whole batch): for `"duhamel"` with the Picard
+    iterations of `jboom._duhamel.picard_iterations_for`, or `ParameterError` where the base
+    is too soft for them."""
+    if solver != "duhamel":
+        return SimulationSettings(fixed_steps=fixed_steps, solver=solver)
+    iterations = picard_iterations_for(params, duration)
+    if iterations > MAX_PICARD_ITERATIONS:
+        stiffness = float(np.min(np.asarray(params.stiffness)))
+        raise ParameterError(
+            f"frame_solver 'duhamel': the frame's gravity term is too strong against the "
+            f"spring at stiffness {stiffness:g} N/m over {float(np.max(duration)):g} s for its "
+            f"Picard iteration (more than {MAX_PICARD_ITERATIONS} iterations): use "
+            "frame_solver 'dopri8'."
+        )
+    return SimulationSettings(fixed_steps=fixed_steps, solver=solver, picard_iterations=iterations)
+
+
 def frame_end_state(params: BoomParameters, motion, phi_start, settings: SimulationSettings):
     """$(\\varphi(T), \\dot\\varphi(T))$ of (2b) from rest at `phi_start` and whether that
     succeeded, by `"duhamel"` (`settings.solver` must be it; the motion a `BoomMotion`)."""
@@ -148,7 +179,9 @@ def frame_end_state(params: BoomParameters, motion, phi_start, settings: Simulat
             f"{type(motion).__name__}: use a time-stepping solver, e.g. 'dopri8'."
         )
     panels = panels_for(settings.fixed_steps, motion.n_control - motion.degree)
-    return frame_end_duhamel(params, motion, phi_start, panels)
+    return frame_end_duhamel(
+        params, motion, phi_start, panels, iterations=settings.picard_iterations
+    )
 
 
 class Simulation(eqx.Module):

@@ -224,7 +224,7 @@ class SweepConfig:
         longest duration of the grid (`jboom.fixed_steps_for`): one static setting, so one
         compiled program for every chunk."""
         from ._criteria import RMSTorque, WeightedCriterion
-        from ._simulation import SimulationSettings, fixed_steps_for
+        from ._simulation import equal_step_settings, fixed_steps_for
 
         base = self.base()
         if self.criterion_name == "rms_torque":
@@ -235,7 +235,9 @@ class SweepConfig:
             {"torque": 1.0, **base.weights},
             base.rate_weight,
             frame_start=base.frame_start,
-            simulation=SimulationSettings(fixed_steps=steps, solver=base.frame_solver),
+            simulation=equal_step_settings(
+                params, np.asarray(manoeuvre.duration), steps, base.frame_solver
+            ),
         )
 
     def space(self):

@@ -225,3 +225,34 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
         d = s / (4.0 * c)
         expected = s * np.hypot(ref["rms_torque"] / s, ref["residual_amplitude"] / d)
         assert float(batched.criterion[i]) == pytest.approx(expected, rel=1e-9)
+
+
+def test_picard_iterations_are_sized_from_the_parameters():
+    """`picard_iterations_for`: 5 for the paper's case (3 reach round-off there), more for a
+    soft base, where that many converge to DOP853's end state; a base too soft for the
+    method is refused with the fix named."""
+    from jboom._duhamel import MAX_PICARD_ITERATIONS, picard_iterations_for
+    from jboom._simulation import equal_step_settings
+
+    assert picard_iterations_for(jboom.BoomParameters(), 1.0) == 5
+    params, manoeuvre, space, _ = _setup(2e4, 1.0)
+    settings = equal_step_settings(params, 1.0, jboom.fixed_steps_for(params, 1.0), "duhamel")
+    assert 8 < settings.picard_iterations <= MAX_PICARD_ITERATIONS
+    x = _perturbed_quintic(space)
+
+    def constraint(free):
+        motion = space.motion(free, manoeuvre)
+        phi, phi_dot, ok = frame_end_forward(params, motion, "zero", settings)
+        return residual_constraint(params, motion(1.0), phi, phi_dot), ok
+
+    value, ok = jax.jit(constraint)(jnp.asarray(x))
+    assert bool(ok)
+    expected, _ = Reference(2e4, 1.0, "zero").constraint(x)
+    np.testing.assert_allclose(value, expected, rtol=0, atol=1e-10)
+    with pytest.raises(jboom.ParameterError, match="too strong.*dopri8"):
+        equal_step_settings(jboom.BoomParameters(stiffness=3000.0), 10.0, 500, "duhamel")
+
+
+def test_picard_iterations_setting_is_checked():
+    with pytest.raises(jboom.ParameterError, match="picard_iterations"):
+        jboom.SimulationSettings(solver="duhamel", fixed_steps=100, picard_iterations=0)

@@ -59,6 +59,7 @@ import numpy as np  # noqa: E402
 import jboom  # noqa: E402
 from jboom._io import write_benchmark  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
+from jboom._simulation import equal_step_settings  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_sweep import machine  # noqa: E402
@@ -134,9 +135,10 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
         if solver is None:
             criterion = jboom.TorqueRate(delta)
         else:
+            # As `jboom optimize` sets it (for Duhamel: its Picard iterations from the case).
             criterion = jboom.WeightedCriterion(
                 {"torque": 1.0, "residual": weight},
-                simulation=jboom.SimulationSettings(fixed_steps=steps, solver=solver),
+                simulation=equal_step_settings(params, duration, steps, solver),
             )
         seconds, general_seconds, compile_seconds, result = _jboom_solve(
             params, manoeuvre, space, criterion, JBOOM_REPEATS * repeats

@@ -1,6 +1,7 @@
 """Benchmark: the zero-residual boom-mode solve (paper values, 45 deg -> 85 deg, RMS torque,
 frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom._zero_residual`, with the
-transition-matrix constraint Jacobian, and at T = 1 s also with the forward-mode one) and by
+transition-matrix constraint Jacobian, and at T = 1 s also with the forward-mode one; and with
+the frame's end state by variation of constants, `SimulationSettings(solver="duhamel")`) and by
 the augmented Lagrangian (`jboom.optimise_motion` with
 `MotionConstraints(zero_residual=True, method="augmented_lagrangian")`: "auto" would take the SQP),
 against CasADi + IPOPT on the same optimal-control problem, side by side in one run.
@@ -37,6 +38,7 @@ import numpy as np  # noqa: E402
 import jboom  # noqa: E402
 from jboom._io import json_bytes, write_directory  # noqa: E402
 from jboom._provenance import provenance  # noqa: E402
+from jboom._simulation import equal_step_settings  # noqa: E402
 from jboom._zero_residual import solve_zero_residual  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -70,7 +72,7 @@ def bench_jboom(duration, n_control, repeats):
     simulation = _simulation(params, duration, space)
     reference = REFERENCE[duration]
 
-    def sqp_solver(jacobian):
+    def sqp_solver(jacobian, simulation=simulation):
         @jax.jit
         def solve(params, manoeuvre):
             _, out = solve_zero_residual(
@@ -79,6 +81,11 @@ def bench_jboom(duration, n_control, repeats):
             return out, criterion.from_loss(params, out.value)
 
         return lambda: solve(params, manoeuvre)
+
+    # The Duhamel end state (no time stepping), sized as `jboom optimize` sizes it.
+    duhamel = equal_step_settings(
+        params, duration, jboom.fixed_steps_for(params, duration), "duhamel"
+    )
 
     constraints = jboom.MotionConstraints(
         zero_residual=True, simulation=simulation, method="augmented_lagrangian"
@@ -89,7 +96,7 @@ def bench_jboom(duration, n_control, repeats):
             params, manoeuvre, space, constraints=constraints, frame_start="equilibrium"
         )
 
-    solvers = {"sqp": sqp_solver("transition")}
+    solvers = {"sqp": sqp_solver("transition"), "sqp_duhamel": sqp_solver("transition", duhamel)}
     if duration in FORWARD_TOO:
         solvers["sqp_forward"] = sqp_solver("forward")
     solvers["al"] = al_solve
@@ -137,6 +144,9 @@ def bench_case(duration, n_control, repeats):
         "casadi": grids,
         "matched_n_intervals": None if matched is None else matched["n_intervals"],
         "sqp_over_casadi": None if matched is None else sqp_s / matched["solve_s"],
+        "casadi_over_sqp_duhamel": (
+            None if matched is None else matched["solve_s"] / ours["sqp_duhamel"]["solve_s"]
+        ),
         "al_over_sqp": ours["al"]["solve_s"] / sqp_s,
     }
 
@@ -152,8 +162,9 @@ def markdown(report) -> str:
         "",
         "| case | SQP solve (its. / sims) | SQP, forward-mode Jacobian | AL solve (outer / "
         "inner its.) | SQP rel. error | SQP - AL | CasADi matched N: IPOPT solve, rel. error "
-        "| AL/SQP | SQP/CasADi |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| AL/SQP | SQP/CasADi | SQP, Duhamel end state: solve, rel. error | "
+        "CasADi / SQP Duhamel |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case in report["cases"]:
         s, a = case["jboom"]["sqp"], case["jboom"]["al"]
@@ -167,6 +178,12 @@ def markdown(report) -> str:
             f"{matched['rel_error']:.1e}"
         )
         ratio = "-" if case["sqp_over_casadi"] is None else f"{case['sqp_over_casadi']:.1f}"
+        d = case["jboom"]["sqp_duhamel"]
+        duhamel_ratio = (
+            "-"
+            if case["casadi_over_sqp_duhamel"] is None
+            else f"**{case['casadi_over_sqp_duhamel']:.1f}x**"
+        )
         forward = case["jboom"].get("sqp_forward")
         forward = "not timed" if forward is None else f"{forward['solve_s']:.3f} s"
         lines.append(
@@ -175,7 +192,8 @@ def markdown(report) -> str:
             f"{forward} | "
             f"{a['solve_s']:.2f} s ({a['outer_iterations']} / {a['iterations']}) | "
             f"{s['rel_error']:.1e} | {case['jboom']['sqp_minus_al_relative']:.1e} | {casadi} | "
-            f"{case['al_over_sqp']:.1f} | {ratio} |"
+            f"{case['al_over_sqp']:.1f} | {ratio} | "
+            f"{d['solve_s'] * 1e3:.1f} ms, {d['rel_error']:.1e} | {duhamel_ratio} |"
         )
     lines += [
         "",

@@ -282,7 +282,7 @@ def test_benchmark_zero_residual_smoke(tmp_path):
     _run("benchmark_zero_residual.py", "--out", str(out), tmp_path=tmp_path)
     report = json.loads((out / "benchmark.json").read_text())
     case = report["cases"][0]["jboom"]
-    for name in ("sqp", "sqp_forward", "al"):
+    for name in ("sqp", "sqp_forward", "sqp_duhamel", "al"):
         assert case[name]["status"] == jboom.Status.CONVERGED
         assert case[name]["violation"] <= 1e-9
     assert abs(case["sqp_minus_al_relative"]) <= 1e-7

@@ -66,6 +66,8 @@ DUHAMEL_NODES = 8
 #: Equal solver steps (of `fixed_steps_for`) per panel at most: a quarter of a frame period at
 #: 20 steps per period.
 _STEPS_PER_PANEL = 5
+#: Most panels for which the running sum over panels is a matrix product.
+_MATRIX_CUMSUM_LIMIT = 1024
 
 
 #: Most Picard iterations `picard_iterations_for` asks for.
@@ -128,8 +130,10 @@ def _panel_rule(n_nodes: int):
 
 @functools.cache
 def _strictly_upper(size: int) -> np.ndarray:
-    """$U_{ij} = 1$ for $i < j$: `totals @ U` sums the panels before each one (a cumulative
-    sum as one small matrix product, much cheaper than XLA's `cumsum` on a CPU)."""
+    """$U_{ij} = 1$ for $i < j$: `totals @ U` sums the panels before each one, a cumulative
+    sum as one small matrix product (XLA's `cumsum` is a reduce-window on a CPU: 5 us for
+    90 x 16 values, measured by hand; used instead beyond `_MATRIX_CUMSUM_LIMIT` panels,
+    where the matrix would grow large)."""
     upper = np.triu(np.ones((size, size)), 1)
     upper.setflags(write=False)
     return upper
@@ -191,7 +195,10 @@ def frame_end_duhamel(
         panels, nodes = f.shape[1:]
         partial = (f.reshape(-1, nodes) @ integration.T).reshape(f.shape)
         totals = half_width * (f @ weights)  # (2, panels)
-        before = totals @ jnp.asarray(_strictly_upper(panels))  # sum over earlier panels
+        if panels <= _MATRIX_CUMSUM_LIMIT:  # sum over the earlier panels
+            before = totals @ jnp.asarray(_strictly_upper(panels))
+        else:
+            before = jnp.cumsum(totals, axis=1) - totals
         running = before[..., None] + half_width * partial
         end = jnp.sum(totals, axis=1)
         return (theta0 - running[1] / omega, running[0] / omega), (

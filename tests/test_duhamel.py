@@ -256,3 +256,17 @@ def test_picard_iterations_are_sized_from_the_parameters():
 def test_picard_iterations_setting_is_checked():
     with pytest.raises(jboom.ParameterError, match="picard_iterations"):
         jboom.SimulationSettings(solver="duhamel", fixed_steps=100, picard_iterations=0)
+
+
+def test_long_moves_chain_the_panels_by_cumsum_the_same(monkeypatch):
+    """Beyond `_MATRIX_CUMSUM_LIMIT` panels the running sum is `jnp.cumsum`: the same end
+    state to round-off."""
+    import jboom._duhamel as duhamel
+
+    params, manoeuvre, space, settings = _setup(5e5, 1.0)
+    motion = space.motion(jnp.asarray(_perturbed_quintic(space)), manoeuvre)
+    panels = panels_for(settings.fixed_steps, space.n_intervals)
+    by_matrix = np.array(frame_end_duhamel(params, motion, 0.0, panels)[:2])
+    monkeypatch.setattr(duhamel, "_MATRIX_CUMSUM_LIMIT", 0)
+    by_cumsum = np.array(frame_end_duhamel(params, motion, 0.0, panels)[:2])
+    np.testing.assert_allclose(by_cumsum, by_matrix, rtol=1e-13, atol=1e-16)

@@ -54,6 +54,7 @@ from ._parameters import BoomParameters
 from ._trajectory import BoomMotion
 
 __all__ = [
+    "DEFAULT_PICARD_ITERATIONS",
     "DUHAMEL_NODES",
     "MAX_PICARD_ITERATIONS",
     "frame_end_duhamel",
@@ -70,6 +71,8 @@ _STEPS_PER_PANEL = 5
 _MATRIX_CUMSUM_LIMIT = 1024
 
 
+#: Picard iterations where nothing sizes them (`SimulationSettings.picard_iterations`).
+DEFAULT_PICARD_ITERATIONS = 8
 #: Most Picard iterations `picard_iterations_for` asks for.
 MAX_PICARD_ITERATIONS = 40
 
@@ -155,7 +158,7 @@ def frame_end_duhamel(
     motion: BoomMotion,
     phi_start,
     panels_per_interval: int,
-    iterations: int = 8,
+    iterations: int = DEFAULT_PICARD_ITERATIONS,
     tolerance: float = 1e-12,
 ):
     """$(\\varphi(T), \\dot\\varphi(T))$ of (2b) driven by the torque of `motion`, from rest

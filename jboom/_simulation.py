@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._duhamel import (
+    DEFAULT_PICARD_ITERATIONS,
     MAX_PICARD_ITERATIONS,
     frame_end_duhamel,
     panels_for,
@@ -102,7 +103,7 @@ class SimulationSettings(eqx.Module):
     max_steps: int = eqx.field(static=True, default=100_000)
     solver: str = eqx.field(static=True, default="dopri8")
     fixed_steps: int | None = eqx.field(static=True, default=None)
-    picard_iterations: int = eqx.field(static=True, default=8)
+    picard_iterations: int = eqx.field(static=True, default=DEFAULT_PICARD_ITERATIONS)
 
     def __check_init__(self):
         if self.solver not in SOLVERS:
@@ -415,9 +416,16 @@ def frame_measures(
     admissible stiffness that is not close to the stability limit).
     """
     duration = motion.duration
-    if end_only and settings.solver == "duhamel":
+    if end_only:
         phi_start = frame_initial_angle(params, motion(0.0), frame_start)
-        phi_end, phi_dot_end, succeeded = frame_end_state(params, motion, phi_start, settings)
+        if settings.solver == "duhamel":
+            phi_end, phi_dot_end, succeeded = frame_end_state(params, motion, phi_start, settings)
+        else:
+            field = _frame_vector_field(boom_torque_along(params, motion))
+            y0 = (phi_start, jnp.zeros_like(phi_start))
+            sol = _diffeqsolve(field, y0, 0.0, duration, None, params, settings)
+            phi_end, phi_dot_end = sol.ys[0][-1], sol.ys[1][-1]
+            succeeded = sol.result == diffrax.RESULTS.successful
         nan = jnp.full_like(phi_start, jnp.nan)
         return FrameMeasures(
             phi_end=phi_end,
@@ -426,20 +434,6 @@ def frame_measures(
             mean_square_rod_force=nan,
             rod_force=jnp.zeros((0,), phi_start.dtype),
             succeeded=succeeded,
-        )
-    if end_only:
-        torque = boom_torque_along(params, motion)
-        phi_start = frame_initial_angle(params, motion(0.0), frame_start)
-        y0 = (phi_start, jnp.zeros_like(phi_start))
-        sol = _diffeqsolve(_frame_vector_field(torque), y0, 0.0, duration, None, params, settings)
-        nan = jnp.full_like(phi_start, jnp.nan)
-        return FrameMeasures(
-            phi_end=sol.ys[0][-1],
-            phi_dot_end=sol.ys[1][-1],
-            mean_square_deflection=nan,
-            mean_square_rod_force=nan,
-            rod_force=jnp.zeros((0,), phi_start.dtype),
-            succeeded=sol.result == diffrax.RESULTS.successful,
         )
     curve = _stage_evaluator(motion)
 

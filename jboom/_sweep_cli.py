@@ -13,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from ._config import FRAME_SOLVERS
 from ._errors import JboomError
 
 #: Options of `jboom sweep` that are fixed for the whole sweep (not sweepable).
@@ -78,7 +79,7 @@ def _value(name: str, text: str):
 @click.option("--rate-weight", type=float, help="delta (s) in the torque term [default: 0].")
 @click.option(
     "--frame-solver",
-    type=click.Choice(["dopri8", "duhamel"]),
+    type=click.Choice(FRAME_SOLVERS),
     help="The criterion's frame simulation, as for `jboom optimize`: equal Dopri8 steps, or "
     "the end state by variation of constants (--weight residual alone) [default: dopri8].",
 )

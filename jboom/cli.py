@@ -15,6 +15,7 @@ from pathlib import Path
 
 import click
 
+from ._config import FRAME_SOLVERS
 from ._errors import JboomError
 
 #: Options of `jboom optimize` that map onto `OptimizeConfig` fields, with their help.
@@ -192,7 +193,7 @@ def _model_options(function):
 )
 @click.option(
     "--frame-solver",
-    type=click.Choice(["dopri8", "duhamel"]),
+    type=click.Choice(FRAME_SOLVERS),
     default="dopri8",
     help="The criterion's frame simulation: equal Dopri8 steps (diffrax), or the end state by "
     "variation of constants (duhamel: boom mode, --weight residual as the only simulated "

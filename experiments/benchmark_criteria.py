@@ -13,7 +13,7 @@ rest-to-rest motion's control points):
   codes (jboom: Dormand-Prince 8(7) through diffrax, Newton with a Gauss-Newton curvature;
   CasADi: the DOP853 tableau unrolled in the NLP's graph, exact Hessian), and jboom again
   with the frame's end state by variation of constants (`SimulationSettings(solver=
-  "duhamel")`, `jboom._duhamel`: no time stepping; the same Newton method, the residual's
+  "duhamel")`, `jboom._simulation.duhamel`: no time stepping; the same Newton method, the residual's
   Jacobian by reverse mode).
 
 jboom: `jax.jit(solve_motion)` compiled ahead of time (`.lower().compile()`), then the
@@ -57,9 +57,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import write_benchmark  # noqa: E402
-from jboom._provenance import provenance  # noqa: E402
-from jboom._simulation import equal_step_settings  # noqa: E402
+from jboom._io.files import write_benchmark  # noqa: E402
+from jboom._io.provenance import provenance  # noqa: E402
+from jboom._simulation.frame import equal_step_settings  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_sweep import machine  # noqa: E402
@@ -183,7 +183,7 @@ def newton_anatomy(n_control, calls=400):
     `minimise`, the same number of bare Newton iterations (gradient, Hessian,
     Newton step; no line search, no bookkeeping), and each part alone, 100 times in a
     `fori_loop` (no dispatch). Best of `calls` calls, in microseconds."""
-    from jboom._minimise import _newton_direction, minimise
+    from jboom._optim.minimise import _newton_direction, minimise
 
     params = jboom.BoomParameters(stiffness=STIFFNESS)
     manoeuvre = jboom.Manoeuvre(duration=1.0)

@@ -8,7 +8,7 @@ jboom: `jboom.optimise_cylinder_motion` (the zero-residual boom-mode solve in al
 command psi = alpha - phi fitted and run through the coupled simulation), timed after one
 call that compiles it: the median of `--repeats` calls, both the whole call and the boom
 solve inside it (`optimise_motion`, the compiled augmented Lagrangian). CasADi: the
-Hermite-Simpson transcription in psi (`jboom._transcription`) solved from the quintic on
+Hermite-Simpson transcription in psi (`jboom.reference.transcription`) solved from the quintic on
 grids of N intervals; the time is IPOPT's solve (building the NLP is not counted), median of
 `--repeats`. Accuracy: both criteria against the converged reference (N = 3200 with a
 Richardson check, docs/cylinder-mode.md); "matched" is the coarsest CasADi grid at least as
@@ -32,9 +32,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, replace_marked_section, write_directory  # noqa: E402
-from jboom._provenance import provenance  # noqa: E402
-from jboom._transcription import solve_transcription  # noqa: E402
+from jboom._io.files import json_bytes, replace_marked_section, write_directory  # noqa: E402
+from jboom._io.provenance import provenance  # noqa: E402
+from jboom.reference.transcription import solve_transcription  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_optimize import machine  # noqa: E402

@@ -12,7 +12,7 @@ one run three ways at matched accuracy:
 The criterion is `WeightedCriterion({"torque": 1, "residual": w})` in boom mode: the RMS torque
 plus the residual vibration after the move, so the optimum depends on the stiffness. Its frame
 simulation takes equal steps, 20 per period of the stiffest point, in both codes (jboom:
-Dormand-Prince 8(7) through diffrax, `jboom._solver.UnrolledDopri8`; CasADi: scipy's DOP853
+Dormand-Prince 8(7) through diffrax, `jboom._simulation.solver.UnrolledDopri8`; CasADi: scipy's DOP853
 tableau). Then a scaling curve: jboom's throughput against
 the batch size.
 
@@ -42,8 +42,8 @@ import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, write_directory  # noqa: E402
-from jboom._provenance import provenance  # noqa: E402
+from jboom._io.files import json_bytes, write_directory  # noqa: E402
+from jboom._io.provenance import provenance  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from casadi_sweep import CasadiSweep  # noqa: E402
@@ -100,7 +100,7 @@ class Problem:
             return self._compiled[n]
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        from jboom._sweep import _solve_sharded
+        from jboom._studies.batch import _solve_sharded
 
         devices = jax.devices()
         assert n % len(devices) == 0, "choose batch sizes that are multiples of the devices"
@@ -337,7 +337,7 @@ def main(argv=None):
     }
     print(json.dumps(report, indent=2))
     figure = scaling_figure(report)
-    from jboom._plotting import figure_png
+    from jboom._io.plotting import figure_png
 
     png = figure_png(figure)
     write_directory(

@@ -1,5 +1,5 @@
 """Benchmark: the zero-residual boom-mode solve (paper values, 45 deg -> 85 deg, RMS torque,
-frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom._zero_residual`, with the
+frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom._problems.zero_residual`, with the
 transition-matrix constraint Jacobian, and at T = 1 s also with the forward-mode one; and with
 the frame's end state by variation of constants, `SimulationSettings(solver="duhamel")`) and by
 the augmented Lagrangian (`jboom.optimise_motion` with
@@ -12,7 +12,7 @@ Both jboom solves are compiled first (one call each, timed separately as the com
 then timed as the median of `--repeats` calls; both use the same equal-step Dopri8 frame
 simulation (40 steps per frame period, aligned with the knots), so they solve the same
 discrete problem. CasADi: the Hermite-Simpson transcription in psi
-(`jboom._transcription.solve_transcription`, as `experiments/benchmark_cylinder.py`) on the
+(`jboom.reference.transcription.solve_transcription`, as `experiments/benchmark_cylinder.py`) on the
 grids of N intervals (`benchmark_cylinder.bench_casadi`), IPOPT's solve time (building the NLP not counted), median of `--repeats`.
 Accuracy: each criterion against the converged reference of the continuous problem (N = 3200
 with a Richardson check, docs/cylinder-mode.md); "matched" is the coarsest CasADi grid at
@@ -36,10 +36,10 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, write_directory  # noqa: E402
-from jboom._provenance import provenance  # noqa: E402
-from jboom._simulation import equal_step_settings  # noqa: E402
-from jboom._zero_residual import solve_zero_residual  # noqa: E402
+from jboom._io.files import json_bytes, write_directory  # noqa: E402
+from jboom._io.provenance import provenance  # noqa: E402
+from jboom._problems.zero_residual import solve_zero_residual  # noqa: E402
+from jboom._simulation.frame import equal_step_settings  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_cylinder import REFERENCE, bench_casadi  # noqa: E402

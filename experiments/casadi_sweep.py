@@ -23,9 +23,9 @@ $K = c\\,l_2^2$, with the frame (2b) $J_2\\ddot\\varphi = -M - m_2 g\\,\\mathrm{
 - the frame by `n_steps` equal steps of scipy's DOP853 tableau (Hairer's explicit 8th-order
   Dormand-Prince pair, 12 stages), unrolled symbolically with `casadi.Function.mapaccum`.
   jboom integrates with the same number of equal steps of the Prince-Dormand 8(7) pair
-  (diffrax's `Dopri8` tableau, unrolled in `jboom._solver.UnrolledDopri8`): two different 8th-order methods, so the difference of the two
+  (diffrax's `Dopri8` tableau, unrolled in `jboom._simulation.solver.UnrolledDopri8`): two different 8th-order methods, so the difference of the two
   optima measures both discretisations' error, not a shared one;
-- $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom._transcription.frame_equilibrium`), a
+- $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom.reference.transcription.frame_equilibrium`), a
   parameter of the NLP with $c$.
 
 IPOPT minimises over $x$ with CasADi's exact Hessian (an unconstrained NLP of $n - 2k$
@@ -44,7 +44,7 @@ import scipy.sparse
 from scipy.integrate._ivp import dop853_coefficients as dop853
 from scipy.interpolate import BSpline
 
-from jboom._transcription import _constants, frame_equilibrium
+from jboom.reference.transcription import _constants, frame_equilibrium
 
 __all__ = ["CasadiPoint", "CasadiSweep"]
 

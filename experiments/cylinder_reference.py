@@ -1,5 +1,5 @@
 """The converged CasADi/IPOPT references of cylinder mode: grid refinement of the
-Hermite-Simpson transcription (`jboom._transcription.refine_transcription`, each grid started
+Hermite-Simpson transcription (`jboom.reference.transcription.refine_transcription`, each grid started
 from the previous solution) for the paper's values, 45 deg -> 85 deg, with the observed order
 and the Richardson extrapolation of the last two grids.
 
@@ -22,9 +22,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io import json_bytes, write_directory  # noqa: E402
-from jboom._provenance import provenance  # noqa: E402
-from jboom._transcription import refine_transcription  # noqa: E402
+from jboom._io.files import json_bytes, write_directory  # noqa: E402
+from jboom._io.provenance import provenance  # noqa: E402
+from jboom.reference.transcription import refine_transcription  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 #: (duration T in s, stiffness c in N/m, rate weight delta in s, grids).

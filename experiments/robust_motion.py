@@ -35,11 +35,11 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._cylinder import fit_command  # noqa: E402
-from jboom._io import json_bytes, write_experiment  # noqa: E402
-from jboom._plotting import figure_png, pyplot  # noqa: E402
-from jboom._provenance import provenance  # noqa: E402
-from jboom._robust import with_stiffness  # noqa: E402
+from jboom._io.files import json_bytes, write_experiment  # noqa: E402
+from jboom._io.plotting import figure_png, pyplot  # noqa: E402
+from jboom._io.provenance import provenance  # noqa: E402
+from jboom._problems.cylinder import fit_command  # noqa: E402
+from jboom._studies.robust import with_stiffness  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {

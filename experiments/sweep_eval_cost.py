@@ -15,8 +15,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._dynamics import boom_torque, frame_acceleration  # noqa: E402
-from jboom._solver import UnrolledDopri8  # noqa: E402
+from jboom._model.dynamics import boom_torque, frame_acceleration  # noqa: E402
+from jboom._simulation.solver import UnrolledDopri8  # noqa: E402
 
 B = 64
 c = np.geomspace(1e5, 1e6, B)

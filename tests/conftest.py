@@ -6,13 +6,13 @@ import os
 os.environ["JBOOM_NO_CACHE"] = "1"
 
 # The tests are dominated by XLA compilation: compile as `jboom optimize` does (see
-# `jboom.cli._quick_compile_flags`; about 2x faster test runs, results equal to round-off).
+# `jboom.cli._common.quick_compile_flags`; about 2x faster test runs, results equal to round-off).
 # JBOOM_TEST_XLA_DEFAULTS=1 keeps XLA's defaults.
 if os.environ.get("JBOOM_TEST_XLA_DEFAULTS", "") in ("", "0"):
-    from jboom.cli import _quick_compile_flags
+    from jboom.cli._common import quick_compile_flags
 
     _flags = os.environ.get("XLA_FLAGS", "")
-    _extra = [f for f in _quick_compile_flags() if f.split("=")[0] not in _flags]
+    _extra = [f for f in quick_compile_flags() if f.split("=")[0] not in _flags]
     os.environ["XLA_FLAGS"] = " ".join([_flags, *_extra]).strip()
 
 import jax  # noqa: E402

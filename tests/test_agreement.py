@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jboom
-from jboom._reference import solve_rms_torque_bvp
+from jboom.reference.bvp import solve_rms_torque_bvp
 
 # (label, parameter overrides, alpha_start deg, alpha_end deg, T s)
 CASES = [

@@ -6,9 +6,9 @@ import pytest
 import scipy.integrate
 
 import jboom
-from jboom._baselines import BASELINES, baseline_motion, input_shaped_motion
-from jboom._criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
-from jboom._simulation import simulate
+from jboom._criteria.criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
+from jboom._motion.baselines import BASELINES, baseline_motion, input_shaped_motion
+from jboom._simulation.frame import simulate
 
 PAPER = jboom.BoomParameters()
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)

@@ -8,7 +8,7 @@ import scipy.integrate
 import scipy.interpolate
 
 import jboom
-from jboom import _bspline
+from jboom._motion import bspline as _bspline
 
 CASES = [(6, 5), (7, 3), (20, 5), (33, 4), (60, 5), (12, 7)]
 

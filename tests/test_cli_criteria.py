@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from jboom._reference import solve_torque_rate_bvp
 from jboom.cli import main
+from jboom.reference.bvp import solve_torque_rate_bvp
 
 
 def _run(tmp_path, *args):

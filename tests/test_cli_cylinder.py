@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 from scipy.interpolate import BSpline
 
-from jboom._bspline import clamped_knots
+from jboom._motion.bspline import clamped_knots
 from jboom.cli import main
 
 #: Converged CasADi optimum of the cylinder-mode problem, T = 1 s, paper values
@@ -114,7 +114,7 @@ def test_cylinder_default_space_keeps_ends_and_monotone(ends, monotone):
     """Without --n-control cylinder mode resolves the frame's frequency (79 control points for
     T = 1 s at the paper's stiffness: 3 knot intervals per period plus 15) with the ends and
     monotone asked for."""
-    from jboom._config import OptimizeConfig
+    from jboom._problems.config import OptimizeConfig
 
     config = OptimizeConfig(
         mode="cylinder", n_control=None, frame_start="equilibrium", ends=ends, monotone=monotone
@@ -124,7 +124,7 @@ def test_cylinder_default_space_keeps_ends_and_monotone(ends, monotone):
 
 
 def test_reversal_is_the_largest_backward_travel():
-    from jboom._runs import _reversal
+    from jboom._studies.optimize_run import _reversal
 
     deg = np.deg2rad
     # forward 0 -> 10, back to 7 (3 deg), forward to 20, back to 18 (2 deg), on to 30

@@ -12,7 +12,7 @@ import scipy.interpolate
 import scipy.optimize
 
 import jboom
-from jboom._constraints import frame_on_grid, residual_constraint
+from jboom._criteria.constraints import frame_on_grid, residual_constraint
 
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
 M1, M2, M, L1, L2, G = 300.0, 100.0, 900.0, 4.0, 2.0, 9.81

@@ -1,7 +1,7 @@
 """The comprehensive (torque-rate) criterion against its sixth-order Euler-Poisson problem.
 
 The Euler-Poisson equation is derived here with sympy's `euler_equations` and compared with the
-numpy form in `jboom._reference`, whose `solve_bvp` solution is the reference for the optimiser.
+numpy form in `jboom.reference.bvp`, whose `solve_bvp` solution is the reference for the optimiser.
 """
 
 import math
@@ -14,8 +14,8 @@ import sympy
 from sympy.calculus.euler import euler_equations
 
 import jboom
-from jboom._criteria import TorqueRate, WeightedCriterion, torque_rate
-from jboom._reference import solve_torque_rate_bvp, torque_rate_sixth_derivative
+from jboom._criteria.criteria import TorqueRate, WeightedCriterion, torque_rate
+from jboom.reference.bvp import solve_torque_rate_bvp, torque_rate_sixth_derivative
 
 PAPER = jboom.BoomParameters()
 J, S = 16000.0, 41202.0

@@ -11,9 +11,10 @@ from scipy.interpolate import BSpline
 from scipy.optimize import brentq
 
 import jboom
-from jboom._bspline import clamped_knots
-from jboom._constrained import ConstrainedSettings, augmented_lagrangian
-from jboom._cylinder import (
+from jboom._motion.bspline import clamped_knots
+from jboom._optim.augmented_lagrangian import ConstrainedSettings, augmented_lagrangian
+from jboom._optim.minimise import MinimiseSettings
+from jboom._problems.cylinder import (
     cylinder_end_angles,
     cylinder_measures,
     evaluate_cylinder_motion,
@@ -21,7 +22,6 @@ from jboom._cylinder import (
     held_frame_angle,
     simulate_cylinder,
 )
-from jboom._minimise import MinimiseSettings
 
 PAPER = dict(m1=300.0, m2=100.0, m=900.0, l1=4.0, l2=2.0, g=9.81)
 
@@ -208,7 +208,7 @@ BOOM_MODE_T1 = 50442.08  # the Euler-Poisson optimum without the terminal condit
 
 def test_transcription_converges_and_prices_the_terminal_condition():
     pytest.importorskip("casadi")
-    from jboom._transcription import refine_transcription
+    from jboom.reference.transcription import refine_transcription
 
     params = jboom.BoomParameters()
     study = refine_transcription(params, np.deg2rad(45.0), np.deg2rad(85.0), 1.0, (200, 400))
@@ -222,7 +222,7 @@ def test_transcription_converges_and_prices_the_terminal_condition():
 
 def test_transcription_refuses_float32_parameters():
     pytest.importorskip("casadi")
-    from jboom._transcription import solve_transcription
+    from jboom.reference.transcription import solve_transcription
 
     class Float32Parameters:
         def __getattr__(self, name):
@@ -237,13 +237,13 @@ def test_jboom_simulation_of_the_transcription_optimum():
     """jboom's coupled simulation of the collocation's psi(t) reproduces its RMS torque and
     ends at rest in equilibrium (two independent codes agreeing on the same motion)."""
     pytest.importorskip("casadi")
-    from jboom._transcription import solve_transcription
+    from jboom.reference.transcription import solve_transcription
 
     params = jboom.BoomParameters()
     ref = solve_transcription(params, np.deg2rad(45.0), np.deg2rad(85.0), 1.0, 400)
     n = 200
     space = jboom.SplineSpace(n_control=n)
-    basis = jboom._bspline.design_matrix(ref.t, n, 5)
+    basis = jboom._motion.bspline.design_matrix(ref.t, n, 5)
     psi0, psiT = ref.psi[0], ref.psi[-1]
     fixed = np.zeros(n)
     fixed[:2], fixed[-2:] = psi0, psiT
@@ -328,7 +328,7 @@ def test_cylinder_torque_rate_optimum_matches_casadi():
 
 
 #: Cylinder mode, torque rate delta = 0.1 s with smooth ends, T = 3 s, paper values: CasADi +
-#: IPOPT (jboom._transcription, Hermite-Simpson in psi with its second derivative a state) at
+#: IPOPT (jboom.reference.transcription, Hermite-Simpson in psi with its second derivative a state) at
 #: N = 200, 400, 800, 1600 gave 20386.81372, 20386.85857, 20386.85995, 20386.85981 N m
 #: (session 3): converged to about 1.4e-4 N m (7e-9 relative).
 CONVERGED_RATE_T3_SMOOTH = 20386.85981

@@ -1,5 +1,5 @@
 """The frame's end state by variation of constants (`SimulationSettings(solver="duhamel")`,
-`jboom._duhamel`) against independent references: scipy's DOP853 on (2b) and its variational
+`jboom._simulation.duhamel`) against independent references: scipy's DOP853 on (2b) and its variational
 equations at rtol 1e-13 (`test_constraints.Reference`), and the optimum of the torque +
 residual criterion against that reference's gradient; its bad input."""
 
@@ -10,10 +10,10 @@ import pytest
 from test_constraints import Reference
 
 import jboom
-from jboom._constraints import residual_constraint
-from jboom._duhamel import frame_end_duhamel, panels_for
-from jboom._simulation import frame_initial_angle
-from jboom._zero_residual import frame_end_forward
+from jboom._criteria.constraints import residual_constraint
+from jboom._problems.zero_residual import frame_end_forward
+from jboom._simulation.duhamel import frame_end_duhamel, panels_for
+from jboom._simulation.frame import frame_initial_angle
 
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
 
@@ -181,7 +181,7 @@ def test_zero_residual_sqp_with_duhamel_satisfies_kkt_of_the_reference():
 def test_sweep_config_passes_the_frame_solver():
     """A sweep's fixed `frame_solver = "duhamel"` reaches the criterion of every point (and a
     criterion it does not apply to is refused, as for `jboom optimize`)."""
-    from jboom._sweep_runner import sweep_config_from_mapping
+    from jboom._studies.sweep import sweep_config_from_mapping
 
     config = sweep_config_from_mapping(
         {"stiffness": "1e5:1e6:3", "weights": {"residual": 1.0}, "frame_solver": "duhamel"}
@@ -200,7 +200,7 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
     (A_{res}/d)^2}$ agrees with scipy's DOP853 evaluation of its own optimum to 1e-9."""
     from scipy_frame import reference
 
-    from jboom._sweep import FrameSettings, broadcast_batch, solve_batch
+    from jboom._studies.batch import FrameSettings, broadcast_batch, solve_batch
 
     stiffness = np.array([2e5, 5e5, 1.2e6])
     space = jboom.SplineSpace(n_control=10)
@@ -231,8 +231,8 @@ def test_picard_iterations_are_sized_from_the_parameters():
     """`picard_iterations_for`: 5 for the paper's case (3 reach round-off there), more for a
     soft base, where that many converge to DOP853's end state; a base too soft for the
     method is refused with the fix named."""
-    from jboom._duhamel import MAX_PICARD_ITERATIONS, picard_iterations_for
-    from jboom._simulation import equal_step_settings
+    from jboom._simulation.duhamel import MAX_PICARD_ITERATIONS, picard_iterations_for
+    from jboom._simulation.frame import equal_step_settings
 
     assert picard_iterations_for(jboom.BoomParameters(), 1.0) == 5
     params, manoeuvre, space, _ = _setup(2e4, 1.0)
@@ -261,7 +261,7 @@ def test_picard_iterations_setting_is_checked():
 def test_long_moves_chain_the_panels_by_cumsum_the_same(monkeypatch):
     """Beyond `_MATRIX_CUMSUM_LIMIT` panels the running sum is `jnp.cumsum`: the same end
     state to round-off."""
-    import jboom._duhamel as duhamel
+    import jboom._simulation.duhamel as duhamel
 
     params, manoeuvre, space, settings = _setup(5e5, 1.0)
     motion = space.motion(jnp.asarray(_perturbed_quintic(space)), manoeuvre)

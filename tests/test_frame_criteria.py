@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import BSpline
 
 import jboom
-from jboom._criteria import TERMS, WeightedCriterion, criterion_terms, residual_amplitude
+from jboom._criteria.criteria import TERMS, WeightedCriterion, criterion_terms, residual_amplitude
 
 PAPER = jboom.BoomParameters()
 SPACE = jboom.SplineSpace(n_control=12)

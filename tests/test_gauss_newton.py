@@ -1,5 +1,5 @@
 """The residual-vibration criterion by modified Newton with a Gauss-Newton curvature
-(`jboom._gauss_newton`): its gradient against finite differences, its optimum against L-BFGS
+(`jboom._problems.gauss_newton`): its gradient against finite differences, its optimum against L-BFGS
 with reverse-mode gradients, and the optimum's criterion and stationarity against an
 independent scipy (DOP853) evaluation."""
 
@@ -13,8 +13,8 @@ import pytest
 from scipy_frame import reference
 
 import jboom
-import jboom._optimise as optimise_module
-from jboom._gauss_newton import residual_gauss_newton, residual_only
+import jboom._problems.boom as optimise_module
+from jboom._problems.gauss_newton import residual_gauss_newton, residual_only
 
 SPACE = jboom.SplineSpace(n_control=10)
 STIFFNESS = 5e5

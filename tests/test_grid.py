@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jboom._errors import ParameterError
-from jboom._grid import check_positive, chunk_slices, parse_values, product_points
+from jboom._studies.grid import check_positive, chunk_slices, parse_values, product_points
 
 
 def test_linear_and_log_ranges():

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from jboom._io import replace_marked_section, write_benchmark
+from jboom._io.files import replace_marked_section, write_benchmark
 
 BEGIN, END = "<!-- table:begin -->", "<!-- table:end -->"
 

@@ -13,8 +13,8 @@ import scipy.optimize
 from click.testing import CliRunner
 
 import jboom
-from jboom._reference import solve_rms_torque_bvp
 from jboom.cli import main
+from jboom.reference.bvp import solve_rms_torque_bvp
 
 PAPER = jboom.BoomParameters()
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jboom
-from jboom._optimise import solve_motion
+from jboom._problems.boom import solve_motion
 
 PAPER = jboom.BoomParameters()
 EPS = np.sqrt(np.finfo(float).eps)
@@ -127,7 +127,7 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
     and where it is indefinite the step with the eigenvalues' magnitudes (numpy's eigh), a
     descent direction; a nearly singular H (condition 1e14 > 1/floor) takes the floored
     eigendecomposition."""
-    from jboom._minimise import _newton_direction
+    from jboom._optim.minimise import _newton_direction
 
     rng = np.random.default_rng(7)
     q, _ = np.linalg.qr(rng.normal(size=(8, 8)))

@@ -1,4 +1,4 @@
-"""Tests of the independent numpy/scipy reference solver `jboom._reference` (eqs. 4-9 of the paper)."""
+"""Tests of the independent numpy/scipy reference solver `jboom.reference.bvp` (eqs. 4-9 of the paper)."""
 
 import math
 import re
@@ -9,7 +9,7 @@ import sympy
 from scipy.integrate import solve_ivp
 from sympy.calculus.euler import euler_equations
 
-from jboom._reference import (
+from jboom.reference.bvp import (
     _ode,
     _ode_jacobian,
     euler_poisson_fourth_derivative,

@@ -17,7 +17,7 @@ import pytest
 from scipy_frame import reference as _reference
 
 import jboom
-from jboom._robust import with_stiffness
+from jboom._studies.robust import with_stiffness
 
 ROOT = Path(__file__).resolve().parent.parent
 A0, AT = math.radians(45.0), math.radians(85.0)

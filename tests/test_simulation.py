@@ -15,7 +15,7 @@ from scipy.interpolate import BSpline
 from scipy.optimize import brentq
 
 import jboom
-from jboom._bspline import clamped_knots
+from jboom._motion.bspline import clamped_knots
 
 # The paper's values, written out independently of jboom's defaults.
 M1, M2, M, L1, L2, G, C, ARM, PHI0 = 300.0, 100.0, 900.0, 4.0, 2.0, 9.81, 5e5, 2.0, 0.0

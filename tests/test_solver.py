@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jboom._solver import UnrolledDopri8
+from jboom._simulation.solver import UnrolledDopri8
 
 OMEGA = 20.0
 

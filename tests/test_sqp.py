@@ -1,5 +1,5 @@
-"""Equality-constrained SQP (`jboom._sqp`) against scipy's SLSQP on analytic problems, and the
-zero-residual boom problem solved by it (`jboom._zero_residual`) against the augmented
+"""Equality-constrained SQP (`jboom._optim.sqp`) against scipy's SLSQP on analytic problems, and the
+zero-residual boom problem solved by it (`jboom._problems.zero_residual`) against the augmented
 Lagrangian and independent references: scipy's SLSQP with DOP853 variational equations
 (`test_constraints.Reference`) and the converged CasADi + IPOPT optimum
 (docs/cylinder-mode.md). The boom optima are `heavy` (minutes: they compile both solvers)."""
@@ -12,9 +12,13 @@ import scipy.optimize
 from test_constraints import Reference
 
 import jboom
-from jboom._constraints import residual_constraint
-from jboom._sqp import SQPSettings, sqp
-from jboom._zero_residual import frame_end_forward, frame_end_transition, solve_zero_residual
+from jboom._criteria.constraints import residual_constraint
+from jboom._optim.sqp import SQPSettings, sqp
+from jboom._problems.zero_residual import (
+    frame_end_forward,
+    frame_end_transition,
+    solve_zero_residual,
+)
 
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
 

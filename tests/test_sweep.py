@@ -14,7 +14,13 @@ import pytest
 
 import jboom
 from jboom._errors import ParameterError
-from jboom._sweep import FrameSettings, broadcast_batch, frame_steps, solve_batch, solve_point
+from jboom._studies.batch import (
+    FrameSettings,
+    broadcast_batch,
+    frame_steps,
+    solve_batch,
+    solve_point,
+)
 
 # Lanes that differ in stiffness, payload, boom length and duration at once.
 LANES = dict(
@@ -111,7 +117,7 @@ SHARDED = textwrap.dedent(
     jax.config.update("jax_enable_x64", True)
     import numpy as np
     import jboom
-    from jboom._sweep import FrameSettings, broadcast_batch, solve_batch
+    from jboom._studies.batch import FrameSettings, broadcast_batch, solve_batch
     assert jax.device_count() == 4, jax.devices()
     lanes = json.loads(input())
     manoeuvre = broadcast_batch(jboom.Manoeuvre(duration=np.array(lanes.pop("duration"))))

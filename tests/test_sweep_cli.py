@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 import jboom
-from jboom._dataset import load_sweep
+from jboom._io.dataset import load_sweep
 from jboom.cli import main
 
 # Every grid here has the same stiffest point and duration: one compiled program for all.

@@ -16,7 +16,7 @@ import pytest
 from scipy_frame import reference
 
 import jboom
-from jboom._sweep import FrameSettings, broadcast_batch, solve_batch, solve_point
+from jboom._studies.batch import FrameSettings, broadcast_batch, solve_batch, solve_point
 
 pytestmark = pytest.mark.slow  # each compiled program takes about a minute on this CPU
 
@@ -93,7 +93,7 @@ SHARDED = textwrap.dedent(
     jax.config.update("jax_enable_x64", True)
     import numpy as np
     import jboom
-    from jboom._sweep import FrameSettings, broadcast_batch, solve_batch
+    from jboom._studies.batch import FrameSettings, broadcast_batch, solve_batch
     assert jax.device_count() == 4, jax.devices()
     stiffness = np.array(json.loads(input()))
     params = jboom.BoomParameters(stiffness=stiffness)
@@ -139,7 +139,7 @@ def test_cli_sweep_with_a_residual_weight(tmp_path):
     criterion agrees with the scipy evaluation."""
     from click.testing import CliRunner
 
-    from jboom._dataset import load_sweep
+    from jboom._io.dataset import load_sweep
     from jboom.cli import main
 
     out = tmp_path / "weighted"

@@ -1,0 +1,522 @@
+"""Optimal motion: minimise a criterion over the free spline control points (eq. 6 for the RMS
+torque), with the end conditions (eq. 9) exact by construction.
+
+`optimise_motion` is the entry point: it validates its input, runs the jitted optimisation
+(`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimiser
+diverged. The numerical methods (modified Newton, preconditioned L-BFGS) are in
+`jboom._minimise`.
+
+**Constraints** (`constraints=jboom.MotionConstraints(...)`, `jboom._constraints`): the
+criterion's loss is minimised subject to the scaled constraints by the augmented Lagrangian of
+`jboom._constrained`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
+simulation-free part plus the penalty's Gauss-Newton term. The result reports the remaining
+violation; `optimise_motion` raises `OptimisationError` rather than return a motion that
+violates its constraints beyond the tolerance. The zero-residual condition alone, with a
+criterion without simulated terms, is solved by SQP instead (`MotionConstraints`'s default
+`method="auto"`; `jboom._zero_residual`: Newton-KKT steps with the criterion's exact Hessian
+and the constraint's Jacobian from the frame's transition matrix; about 5 times faster,
+docs/constraints.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._criteria.constraints import (
+    ConstraintViolation,
+    MotionConstraints,
+    bound_excess,
+    bound_inequality,
+    bound_values,
+    check_feasible,
+    check_frame_start,
+    frame_on_grid,
+    residual_constraint,
+)
+from .._criteria.criteria import RMSTorque
+from .._errors import OptimisationError, ParameterError
+from .._model.parameters import BoomParameters
+from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
+from .._optim.augmented_lagrangian import augmented_lagrangian
+from .._optim.minimise import MinimiseSettings, Status, minimise
+from .._optim.sqp import SQPSettings
+from .._simulation.frame import SimulationSettings, fixed_steps_for
+from .gauss_newton import residual_gauss_newton, residual_only
+from .zero_residual import solve_zero_residual
+
+__all__ = ["OptimisationResult", "optimise_motion", "solve_constrained_motion", "solve_motion"]
+
+
+class OptimisationResult(eqx.Module):
+    """An optimised motion and how the optimiser got there.
+
+    - `motion`: the optimal `BoomMotion`.
+    - `criterion`: the criterion's value at the optimum (N m for `RMSTorque`).
+    - `status`: a `jboom.Status` code; `converged` is `status == Status.CONVERGED`.
+    - `iterations`, `decrement`: iterations taken and the final Newton decrement (the
+      convergence measure, see `jboom.minimise`).
+    - `history`: the criterion after each iteration (NaN past `iterations`).
+    - `decrement_history`: the Newton decrement after each iteration.
+    - `violation`: for a constrained solve, a `jboom.ConstraintViolation` (the remaining
+      violation of each constraint); `None` without constraints.
+    - `outer_iterations`, `multipliers`: for a constrained solve, the augmented Lagrangian's
+      outer iterations and final multipliers (of the scaled constraints); else `None`.
+
+    With `method="sqp"`, `iterations` and `outer_iterations` are the SQP iterations and
+    `decrement` its final reduced Newton decrement.
+    For a constrained solve `iterations` counts all inner L-BFGS iterations, `decrement` is
+    NaN (the augmented Lagrangian's measure is the violation), and `history` holds only the
+    final criterion.
+    `converged` then means: the last inner solve converged and the scaled violation is within
+    the solver's `ctol`.
+    """
+
+    motion: BoomMotion
+    criterion: jax.Array
+    status: jax.Array
+    iterations: jax.Array
+    decrement: jax.Array
+    history: jax.Array
+    decrement_history: jax.Array
+    violation: ConstraintViolation | None = None
+    outer_iterations: jax.Array | None = None
+    multipliers: jax.Array | None = None
+
+    @property
+    def converged(self):
+        return self.status == Status.CONVERGED
+
+
+def solve_motion(
+    params: BoomParameters,
+    manoeuvre: Manoeuvre,
+    space: SplineSpace,
+    criterion=RMSTorque(),
+    settings: MinimiseSettings = MinimiseSettings(),
+    initial_free=None,
+    constraints: MotionConstraints | None = None,
+    frame_start: str = "zero",
+) -> OptimisationResult:
+    """The pure optimisation (no checks, no exceptions): `jit`-, `vmap`- and `grad`-friendly.
+
+    With `constraints` (a `MotionConstraints` with at least one constraint set) the problem is
+    solved by the augmented Lagrangian (see `solve_constrained_motion`; `settings` is then
+    unused: the constraints' `solver` holds the settings); `frame_start` is the frame's start
+    (`"zero"` or `"equilibrium"`) in the constraints' simulation.
+
+    Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
+    points (for a monotone `space`, the increment parameters $z$: see `SplineSpace.free_part`).
+
+    **Monotone motion** (`space.monotone`): the loss is minimised over the parameters $z$ of the
+    monotone set (`jboom._trajectory`), plus $(\\lVert z\\rVert^2 - 1)^2$ to pin their scale; the
+    reported `criterion` is the criterion alone.
+
+    A criterion whose loss needs a simulation (`criterion.needs_simulation`, e.g. a
+    `WeightedCriterion` with a frame term): if its only simulated term is the residual
+    vibration and its simulation has equal steps, by the modified Newton method with a
+    Gauss-Newton curvature (`jboom._gauss_newton`: the frame's transition matrix and a
+    sensitivity quadrature give the residual's Jacobian, no reverse mode through the
+    solver); otherwise by preconditioned L-BFGS, with the Hessian of its simulation-free
+    `criterion.preconditioner_loss` at the start as the preconditioner: the modified Newton
+    method's `jax.hessian` is forward-over-reverse, and diffrax's reverse-mode
+    `RecursiveCheckpointAdjoint` has no forward mode. For the same reason the optimal motion
+    of such a criterion is not differentiated implicitly (that needs
+    the loss's Hessian): its control points carry no derivative, while the optimal value's
+    derivative is still right by the envelope theorem ($\\nabla_x f = 0$ at the optimum).
+
+    Derivatives with respect to `params` and `manoeuvre` (a design sensitivity) do not
+    differentiate the iterations: the optimum $x^*(\\theta)$ is a root of
+    $\\nabla_x f(x, \\theta) = 0$, so `jax.lax.custom_root` applies the implicit function
+    theorem, $\\partial x^*/\\partial\\theta = -H^{-1} \\partial_\\theta \\nabla_x f$, and the
+    criterion's derivative reduces to the envelope theorem's $\\partial_\\theta f(x^*, \\theta)$.
+    """
+    if constraints is not None and constraints.any:
+        return solve_constrained_motion(
+            params, manoeuvre, space, criterion, constraints, frame_start, initial_free
+        )
+    if initial_free is None:
+        initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
+        initial_free = space.free_part(initial)
+
+    def criterion_loss(free, params, manoeuvre):
+        return criterion.loss(params, space.motion(free, manoeuvre))
+
+    def loss_at(free, params, manoeuvre):
+        # A monotone space's parameters are scale-invariant: pin the scale (see _trajectory).
+        return criterion_loss(free, params, manoeuvre) + space.scale_penalty(free)
+
+    constants = jax.lax.stop_gradient((params, manoeuvre, initial_free))
+    simulated = getattr(criterion, "needs_simulation", False)
+    if residual_only(criterion):
+        # Residual vibration as the only simulated term: modified Newton with a Gauss-Newton
+        # curvature from the frame's transition matrix and sensitivity quadrature.
+        settings = dataclasses.replace(settings, method="newton")
+        evaluate, derivatives = residual_gauss_newton(criterion, constants[0], constants[1], space)
+        result = minimise(evaluate, constants[2], settings, derivatives=derivatives)
+    else:
+        hessian = None
+        if simulated:
+            # Other simulated terms: preconditioned L-BFGS, preconditioner from the
+            # simulation-free part.
+            settings = dataclasses.replace(settings, method="lbfgs")
+
+            def preconditioner(free):
+                motion = space.motion(free, constants[1])
+                loss = criterion.preconditioner_loss(constants[0], motion)
+                return loss + space.scale_penalty(free)
+
+            hessian = jax.hessian(preconditioner)(constants[2])
+        result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
+
+    def gradient(free):
+        return jax.grad(loss_at)(free, params, manoeuvre)
+
+    def tangent_solve(linear, rhs):
+        return jnp.linalg.solve(jax.jacobian(linear)(rhs), rhs)
+
+    if not simulated:
+        free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
+    else:  # no implicit differentiation through a simulation (see the docstring)
+        free = result.x
+    value = criterion_loss(free, params, manoeuvre)
+    # The history holds loss + scale penalty; the penalty is ~0 after the first Newton steps.
+    return OptimisationResult(
+        motion=space.motion(free, manoeuvre),
+        criterion=criterion.from_loss(params, value),
+        status=result.status,
+        iterations=result.iterations,
+        decrement=result.decrement,
+        history=criterion.from_loss(constants[0], result.history_value),
+        decrement_history=result.history_decrement,
+    )
+
+
+def _preconditioner_loss(criterion):
+    if getattr(criterion, "needs_simulation", False):
+        return criterion.preconditioner_loss
+    return criterion.loss
+
+
+def solve_constrained_motion(
+    params: BoomParameters,
+    manoeuvre: Manoeuvre,
+    space: SplineSpace,
+    criterion,
+    constraints: MotionConstraints,
+    frame_start: str = "zero",
+    initial_free=None,
+) -> OptimisationResult:
+    """The pure constrained optimisation (no checks, no exceptions; `jit`/`vmap`-friendly):
+    minimise `criterion.loss` over the free control points subject to `constraints`, by
+    `jboom._constrained.augmented_lagrangian` with the constraints' `solver` settings.
+
+    Inner solves: L-BFGS preconditioned by the Hessian (at each inner start) of the
+    criterion's simulation-free part (`criterion.loss`, or `criterion.preconditioner_loss`
+    for a criterion with simulated terms) plus $\\mu\\,C^\\top C$, $C$ the Jacobian of the
+    scaled constraints. The frame simulation of the zero-residual constraint uses
+    `constraints.simulation` (adaptive `SimulationSettings()` if `None`).
+
+    The optimal motion carries no implicit derivative (differentiate the reported value by
+    the envelope theorem instead: $\\partial_\\theta(f + \\lambda^\\top c)$ at the optimum).
+    """
+    simulation = constraints.simulation or SimulationSettings()
+    if constraints.resolved_method(criterion) == "sqp":
+        return _solve_sqp(
+            params, manoeuvre, space, criterion, constraints, frame_start, initial_free
+        )
+    if initial_free is None:
+        initial = space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end)
+        initial_free = space.free_part(initial)
+    params, manoeuvre, x0 = jax.lax.stop_gradient((params, manoeuvre, jnp.asarray(initial_free)))
+    duration = manoeuvre.duration
+    precondition = _preconditioner_loss(criterion)
+
+    def motion_of(free):
+        return space.motion(free, manoeuvre)
+
+    def loss(free):
+        return criterion.loss(params, motion_of(free)) + space.scale_penalty(free)
+
+    def hessian(free):
+        def cheap(y):
+            return precondition(params, motion_of(y)) + space.scale_penalty(y)
+
+        return jax.hessian(cheap)(free)
+
+    grid = jnp.linspace(0.0, 1.0, constraints.n_grid) * duration
+    bounded_force = constraints.max_rod_force is not None
+    ts = grid if bounded_force else jnp.reshape(duration, (1,))
+
+    def frame(free):
+        """(phi, phi_dot) on `ts` (NaN if the simulation failed), or None if not needed."""
+        if not constraints.needs_simulation:
+            return None
+        phi, phi_dot, ok = frame_on_grid(params, motion_of(free), ts, frame_start, simulation)
+        # A failed simulation makes the constraints NaN: the solver reports DIVERGED.
+        nan = jnp.where(ok, 0.0, jnp.nan)
+        return phi + nan, phi_dot + nan
+
+    def equality_of(free, y):
+        if not constraints.zero_residual:
+            return jnp.zeros((0,), x0.dtype)
+        motion = motion_of(free)
+        return residual_constraint(params, motion(duration), y[0][-1], y[1][-1])
+
+    def values_of(free, y):
+        phi = y[0] if bounded_force else None
+        return bound_values(params, motion_of(free), grid, phi)
+
+    def equality(free):
+        return equality_of(free, frame(free))
+
+    def inequality(free):
+        return bound_inequality(constraints, values_of(free, frame(free)))
+
+    def inequality_jacobian(free):
+        # For the preconditioner only: the rod force's dependence on phi is dropped (phi is
+        # the frame's small deflection), which keeps the simulation out of the Jacobian.
+        y = jax.lax.stop_gradient(frame(free)) if bounded_force else None
+        return jax.jacrev(lambda z: bound_inequality(constraints, values_of(z, y)))(free)
+
+    has_bounds = bool(constraints.bounds)
+    out = augmented_lagrangian(
+        loss,
+        equality,
+        x0,
+        constraints.solver,
+        hessian,
+        inequality=inequality if has_bounds else None,
+        inequality_jacobian=inequality_jacobian if has_bounds else None,
+    )
+    y = frame(out.x)
+    c = equality_of(out.x, y)
+    excess = bound_excess(constraints, values_of(out.x, y) if has_bounds else {})
+    d = params.static_moment / params.frame_spring_stiffness
+    relative = jnp.linalg.norm(c) if constraints.zero_residual else jnp.zeros((), x0.dtype)
+    nan = jnp.full((), jnp.nan, x0.dtype)
+    violation = ConstraintViolation(
+        residual_amplitude=relative * d,
+        residual_relative=relative,
+        speed=excess["speed"],
+        torque=excess["torque"],
+        rod_force=excess["rod_force"],
+        speed_fine=nan,
+        torque_fine=nan,
+        rod_force_fine=nan,
+        scaled=out.violation,
+    )
+    value = criterion.loss(params, motion_of(out.x))
+    criterion_value = criterion.from_loss(params, value)
+    return OptimisationResult(
+        motion=motion_of(out.x),
+        criterion=criterion_value,
+        status=out.status,
+        iterations=out.inner_iterations,
+        decrement=jnp.full((), jnp.nan, x0.dtype),
+        history=jnp.reshape(criterion_value, (1,)),
+        decrement_history=jnp.full((1,), jnp.nan, x0.dtype),
+        violation=violation,
+        outer_iterations=out.outer_iterations,
+        multipliers=out.multipliers,
+    )
+
+
+def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, initial_free):
+    """`solve_constrained_motion` for `method="sqp"` (the zero-residual condition alone, by
+    `jboom._zero_residual.solve_zero_residual`; `constraints.simulation` must have
+    `fixed_steps`, as `optimise_motion` sets)."""
+    settings = SQPSettings(ctol=constraints.solver.ctol, gtol=constraints.solver.inner.gtol)
+    params, manoeuvre = jax.lax.stop_gradient((params, manoeuvre))
+    free, out = solve_zero_residual(
+        params,
+        manoeuvre,
+        space,
+        criterion,
+        frame_start,
+        constraints.simulation,
+        settings,
+        initial_free,
+    )
+    motion = space.motion(free, manoeuvre)
+    d = params.static_moment / params.frame_spring_stiffness
+    zero, nan = jnp.zeros((), free.dtype), jnp.full((), jnp.nan, free.dtype)
+    violation = ConstraintViolation(
+        residual_amplitude=out.violation * d,
+        residual_relative=out.violation,
+        speed=zero,
+        torque=zero,
+        rod_force=zero,
+        speed_fine=nan,
+        torque_fine=nan,
+        rod_force_fine=nan,
+        scaled=out.violation,
+    )
+    value = criterion.from_loss(params, criterion.loss(params, motion))
+    return OptimisationResult(
+        motion=motion,
+        criterion=value,
+        status=out.status,
+        iterations=out.iterations,
+        decrement=out.decrement,
+        history=jnp.reshape(value, (1,)),
+        decrement_history=jnp.reshape(out.decrement, (1,)),
+        violation=violation,
+        outer_iterations=out.iterations,
+        multipliers=out.multipliers,
+    )
+
+
+_solve_motion_jit = eqx.filter_jit(solve_motion)
+
+
+def optimise_motion(
+    params: BoomParameters | None = None,
+    manoeuvre: Manoeuvre | None = None,
+    space: SplineSpace | None = None,
+    criterion=None,
+    settings: MinimiseSettings | None = None,
+    initial_free=None,
+    *,
+    constraints: MotionConstraints | None = None,
+    frame_start: str | None = None,
+) -> OptimisationResult:
+    """Optimise the boom's motion for `criterion` (default: RMS torque, eq. 5), optionally
+    subject to `constraints`.
+
+    **Arguments:**
+    - `params`: a `BoomParameters` (default: the paper's values).
+    - `manoeuvre`: a `Manoeuvre` (default: 45 deg to 85 deg in 1 s).
+    - `space`: a `SplineSpace` (default: 20 control points, degree 5, rest ends).
+    - `criterion`: default `RMSTorque()`.
+    - `settings`: a `MinimiseSettings` (iteration cap, tolerance).
+    - `initial_free`: optional starting free control points.
+    - `constraints`: a `jboom.MotionConstraints` (e.g. `MotionConstraints(zero_residual=True)`
+      for the frame at rest in equilibrium at $T$), or `None`.
+    - `frame_start`: the frame's start in the constraints' simulation, `"zero"` (the paper's
+      $\\varphi(0) = \\varphi_0$) or `"equilibrium"`. Default: the criterion's own
+      `frame_start` if it has one, else `"zero"`; a value that contradicts the criterion's is
+      a `ParameterError`.
+
+    **Returns:** an `OptimisationResult`. Raises `OptimisationError` if the optimiser diverged
+    (non-finite criterion). Without constraints, a run that hits the iteration cap is
+    returned with `converged == False`. With constraints, a run that does not converge (the
+    violation above the solver's `ctol`, or the last inner solve unconverged) raises
+    `OptimisationError` naming the remaining violation: a violating motion is never returned
+    as if it were feasible.
+    """
+    params = BoomParameters() if params is None else params
+    manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
+    space = SplineSpace() if space is None else space
+    criterion = RMSTorque() if criterion is None else criterion
+    settings = MinimiseSettings() if settings is None else settings
+    own_start = getattr(criterion, "frame_start", None)
+    if frame_start is None:
+        frame_start = own_start or "zero"
+    check_frame_start(frame_start)
+    if own_start is not None and own_start != frame_start:
+        raise ParameterError(
+            f"frame_start={frame_start!r} contradicts the criterion's frame_start="
+            f"{own_start!r}; give the same start to both (or leave frame_start out)."
+        )
+    if constraints is not None and not isinstance(constraints, MotionConstraints):
+        raise ParameterError(
+            f"constraints must be a jboom.MotionConstraints or None, got {constraints!r}."
+        )
+    if constraints is not None and constraints.any:
+        check_feasible(params, manoeuvre, constraints)
+        if constraints.method == "sqp" and getattr(criterion, "needs_simulation", False):
+            raise ParameterError(
+                "constraints with method='sqp' need a criterion without a simulated term "
+                f"(its exact Hessian), got {criterion!r}; use method='augmented_lagrangian'."
+            )
+    if constraints is not None and constraints.any and constraints.simulation is None:
+        # Steps aligned with the knots (a whole number per knot interval): the torque's
+        # higher derivatives jump there, which costs a step that straddles a knot its order.
+        steps = fixed_steps_for(params, manoeuvre.duration, steps_per_period=40)
+        steps = space.n_intervals * -(-steps // space.n_intervals)
+        constraints = dataclasses.replace(
+            constraints, simulation=SimulationSettings(fixed_steps=steps)
+        )
+    if not jax.config.jax_enable_x64:
+        warnings.warn(
+            "jboom is running in float32 (jax_enable_x64 is off): results will be accurate to "
+            "about 1e-4 at best. Call jax.config.update('jax_enable_x64', True) first.",
+            stacklevel=2,
+        )
+    result = _solve_motion_jit(
+        params, manoeuvre, space, criterion, settings, initial_free, constraints, frame_start
+    )
+    status = int(result.status)
+    if status == Status.DIVERGED:
+        raise OptimisationError(
+            f"the optimiser diverged after {int(result.iterations)} iterations (the criterion "
+            "or its gradient became non-finite). Check the parameters, or use fewer control "
+            "points or a different starting motion."
+        )
+    if not np.all(np.isfinite(np.asarray(result.motion.coefficients))):
+        raise OptimisationError("the optimiser returned non-finite control points.")
+    if result.violation is None:
+        return result
+    v = result.violation
+    if status != Status.CONVERGED:
+        raise OptimisationError(
+            "the constrained optimiser did not reach a feasible, converged motion after "
+            f"{int(result.outer_iterations)} outer iterations (scaled violation "
+            f"{float(v.scaled):.3g}, ctol {constraints.solver.ctol:g}): "
+            f"{_describe(v)}. The constraints may be infeasible for this duration and "
+            "spline; loosen them, lengthen the move or add control points."
+        )
+    fine = _fine_check(params, result.motion, constraints, frame_start)
+    result = dataclasses.replace(
+        result,
+        violation=dataclasses.replace(
+            v,
+            speed_fine=fine["speed"],
+            torque_fine=fine["torque"],
+            rod_force_fine=fine["rod_force"],
+        ),
+    )
+    for name, bound in constraints.bounds.items():
+        if float(fine[name]) > constraints.fine_tolerance * float(bound):
+            raise OptimisationError(
+                f"the optimal motion meets its {name} bound on the {constraints.n_grid}-point "
+                f"constraint grid but exceeds it by {float(fine[name]):.3g} "
+                f"({float(fine[name]) / float(bound):.2g} relative, above fine_tolerance "
+                f"{constraints.fine_tolerance:g}) between grid points; use a larger n_grid."
+            )
+    return result
+
+
+def _describe(v: ConstraintViolation) -> str:
+    return (
+        f"residual amplitude {float(v.residual_amplitude):.3g} rad "
+        f"({float(v.residual_relative):.3g} static deflections), excess speed "
+        f"{float(v.speed):.3g} rad/s, torque {float(v.torque):.3g} N m, rod force "
+        f"{float(v.rod_force):.3g} N"
+    )
+
+
+def _fine_check(params, motion, constraints: MotionConstraints, frame_start) -> dict:
+    """Excess over each bound on a grid ten times finer than the constraint grid, the frame
+    by the adaptive default simulation (see `jboom._constraints`)."""
+    n = 10 * (constraints.n_grid - 1) + 1
+    if not constraints.bounds:
+        zero = jnp.zeros(())
+        return {"speed": zero, "torque": zero, "rod_force": zero}
+    return _fine_excess(params, motion, constraints, frame_start, n)
+
+
+@eqx.filter_jit
+def _fine_excess(params, motion, constraints, frame_start, n):
+    ts = jnp.linspace(0.0, 1.0, n) * motion.duration
+    phi = None
+    if constraints.max_rod_force is not None:
+        phi, _, ok = frame_on_grid(params, motion, ts, frame_start, SimulationSettings())
+        phi = phi + jnp.where(ok, 0.0, jnp.nan)
+    return bound_excess(constraints, bound_values(params, motion, ts, phi))

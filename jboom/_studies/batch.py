@@ -1,0 +1,425 @@
+"""Batched optimisation: a whole batch of problems optimised and simulated in one compiled,
+vmapped (and sharded) call.
+
+A *batch* is a `BoomParameters`, a `Manoeuvre` and a criterion whose array leaves all carry one
+leading axis of the same length $B$ (`broadcast_batch` builds it from scalars and 1-D arrays).
+Anything numeric can differ between lanes: stiffness, masses, lengths, mounts, duration (the
+motion lives in normalised time), the end angles, and the array fields of a criterion (its
+weights); the discretisation and the numerical settings are static and shared.
+
+Each lane runs `jboom.solve_motion` (its own while loop and convergence status: under `vmap` a
+finished lane stops changing) and then the frame's response to the optimum, (2b) driven by
+$-M(t)$ in boom-angle mode. With the RMS-torque criterion the optimum does not depend on the
+stiffness, the frame's response does: `PointResult` records both.
+
+**Integration strategy under vmap.** An adaptive step controller under `vmap` makes every lane
+take the slowest lane's steps, and a step count sized once for the batch makes a soft-base lane
+pay for the stiffest one. Here each lane integrates with its own number of equal Dopri8 steps,
+
+$$N = \\max\\big(N_{min},\\; \\lceil n_p\\, \\omega T / 2\\pi \\rceil\\big),
+\\qquad \\omega = \\sqrt{c\\, l_2^2 / J_2},$$
+
+that is `steps_per_period` $n_p$ steps per period of the frame's natural oscillation (and at
+least `min_steps` for the drive torque's own time scale). Because $N$ depends on the lane only,
+a lane's result does not depend on which other lanes share its batch (or on the device count).
+The vmapped loop still runs until its longest lane is done, so the sweep runner sorts the points
+by $N$ before cutting them into chunks: lanes of one chunk need similar step counts. At the
+default $n_p = 16$ the frame angle agrees with the adaptive rtol $10^{-10}$ solve to about
+$10^{-8}$ of its amplitude (see `docs/sweeps.md` for the measurement).
+
+A frame-dependent criterion (e.g. `WeightedCriterion` with a `residual` term) simulates the
+frame inside the loss with its own `SimulationSettings`; its `fixed_steps` is static, so one
+compiled batch shares one step count in the loss (the sweep runner sizes it for the stiffest
+point of the grid), and each lane equals the same problem solved alone with that setting.
+
+**Sharding.** The batch is placed on the devices with a `NamedSharding` over its leading axis
+and the vmapped program is compiled once under `jax.jit`; XLA's SPMD partitioner gives each
+device its slice of the lanes (its own arrays of length $B/n$) and adds one all-reduce of a
+boolean per iteration of every batched loop (the loop runs while any lane of the batch runs, so
+the devices step together: a device whose lanes are done idles until the batch is). Lanes never
+exchange data, so a lane's result does not depend on the device count. `jax.shard_map` (one
+independent loop per device) is not used: under it, the reverse pass of diffrax's
+`RecursiveCheckpointAdjoint` (the gradient of any simulated criterion term) fails with
+"Closure-converted function called with different dynamic arguments", because equinox's
+`filter_closure_convert` compares the loop state's avals including their sharding, and the
+loop counters, concrete constants in the forward pass, come back in the backward pass as
+tracers that carry the manual mesh (diffrax issue 765; equinox pull request 1261 proposes to
+ignore that metadata).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from .._criteria.criteria import RMSTorque
+from .._errors import ParameterError
+from .._model.dynamics import (
+    boom_torque,
+    cylinder_length,
+    frame_acceleration,
+    frame_natural_frequency,
+    rod_force,
+    static_frame_angle,
+)
+from .._model.parameters import BoomParameters
+from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
+from .._optim.minimise import MinimiseSettings, Status
+from .._problems.boom import solve_motion
+from .._simulation.frame import FRAME_STARTS, boom_torque_along, frame_initial_angle
+from .._simulation.solver import UnrolledDopri8
+
+__all__ = [
+    "FrameSettings",
+    "PointResult",
+    "batch_size",
+    "broadcast_batch",
+    "frame_steps",
+    "solve_batch",
+    "solve_point",
+]
+
+#: Below this, sin(psi) or the cylinder length makes eq. (3) singular (as `check_geometry`).
+_GEOMETRY_MARGIN = 1e-6
+
+
+class FrameSettings(eqx.Module):
+    """How the frame's response to each optimum is integrated and sampled (all static).
+
+    - `steps_per_period`: equal Dopri8 steps per period $2\\pi/\\omega$ of the frame.
+    - `min_steps`: at least this many steps per motion.
+    - `max_steps`: size of the step buffers, at least every lane's step count (the sweep runner
+      sets it from the whole grid, so that every chunk shares one compiled program; it does not
+      change the results).
+    - `n_grid`: extra samples at equally spaced times, for the peaks of the drive torque and
+      rod force (smooth, on the motion's time scale).
+    - `frame_start`: `"zero"` (the paper's $\\varphi(0) = \\varphi_0$) or `"equilibrium"`.
+    - `n_save`: if positive, also return $\\alpha$, $\\varphi$ and $M$ at `n_save` equally
+      spaced times (trajectories); 0 returns none.
+    """
+
+    steps_per_period: int = eqx.field(static=True, default=16)
+    min_steps: int = eqx.field(static=True, default=64)
+    max_steps: int = eqx.field(static=True, default=4096)
+    n_grid: int = eqx.field(static=True, default=1001)
+    frame_start: str = eqx.field(static=True, default="zero")
+    n_save: int = eqx.field(static=True, default=0)
+
+    def __check_init__(self):
+        for name in ("steps_per_period", "min_steps", "max_steps", "n_grid"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ParameterError(f"{name} must be an integer >= 1, got {value!r}.")
+        if self.n_grid < 2:
+            raise ParameterError(f"n_grid must be >= 2, got {self.n_grid}.")
+        if isinstance(self.n_save, bool) or not isinstance(self.n_save, int) or self.n_save < 0:
+            raise ParameterError(f"n_save must be an integer >= 0, got {self.n_save!r}.")
+        if self.frame_start not in FRAME_STARTS:
+            raise ParameterError(
+                f"frame_start must be one of {FRAME_STARTS}, got {self.frame_start!r}."
+            )
+
+
+class PointResult(eqx.Module):
+    """Per-lane outcome of `solve_point` / `solve_batch` (SI units, radians).
+
+    Optimiser: `criterion` (N m for `RMSTorque`), `status` (a `jboom.Status`), `iterations`,
+    `decrement`, `coefficients` (the optimal control points).
+    Drive: `peak_torque` max $|M|$, `peak_rod_force` max $|F_1|$, `rms_rod_force`.
+    Frame (from the simulation): `phi_min`, `phi_max`; `phi_deviation_rms`, the RMS over the
+    motion of $\\varphi - \\varphi_{eq}(\\alpha)$; `residual_amplitude`
+    $A_{res} = \\sqrt{(\\varphi(T) - \\varphi_{eq}(\\alpha_T))^2 + (\\dot\\varphi(T)/\\omega)^2}$;
+    `psi_min`, `psi_max`.
+    Flags: `frame_steps` (equal steps taken), `frame_ok` (the solver succeeded and every value
+    is finite), `geometry_ok` (eq. 3 regular along the motion).
+    Trajectories (only if `FrameSettings.n_save > 0`, else empty): `t`, `alpha`, `phi`, `torque`.
+    """
+
+    criterion: jax.Array
+    status: jax.Array
+    iterations: jax.Array
+    decrement: jax.Array
+    coefficients: jax.Array
+    peak_torque: jax.Array
+    peak_rod_force: jax.Array
+    rms_rod_force: jax.Array
+    phi_min: jax.Array
+    phi_max: jax.Array
+    phi_deviation_rms: jax.Array
+    residual_amplitude: jax.Array
+    psi_min: jax.Array
+    psi_max: jax.Array
+    frame_steps: jax.Array
+    frame_ok: jax.Array
+    geometry_ok: jax.Array
+    t: jax.Array
+    alpha: jax.Array
+    phi: jax.Array
+    torque: jax.Array
+
+    @property
+    def converged(self):
+        return self.status == Status.CONVERGED
+
+
+def frame_steps(params: BoomParameters, duration, settings: FrameSettings = FrameSettings()):
+    """Equal steps for the frame's response: `steps_per_period` per period of
+    $\\omega = \\sqrt{c l_2^2/J_2}$ over `duration`, at least `min_steps` (elementwise)."""
+    periods = frame_natural_frequency(params) * jnp.asarray(duration) / (2 * jnp.pi)
+    n = jnp.ceil(settings.steps_per_period * periods)
+    return jnp.maximum(n, settings.min_steps).astype(int)
+
+
+def _trapezoid_mean(values, t):
+    """$\\frac1T\\int_0^T f\\,dt$ by the trapezoid rule on the samples `values` at times `t`."""
+    return jnp.sum(0.5 * (values[1:] + values[:-1]) * jnp.diff(t)) / (t[-1] - t[0])
+
+
+def _hermite_midpoints(t, y, dy):
+    """Midpoints of each step and the cubic Hermite interpolant of $(y, \\dot y)$ there."""
+    h = jnp.diff(t)
+    return 0.5 * (t[1:] + t[:-1]), 0.5 * (y[1:] + y[:-1]) + h * (dy[:-1] - dy[1:]) / 8
+
+
+def _hermite_extrema(t, y, dy):
+    """Minimum and maximum of the piecewise cubic Hermite interpolant of samples $y$ with
+    slopes $\\dot y$ (error $O(h^4)$, against $O(h^2)$ for the samples alone)."""
+    h = jnp.diff(t)
+    y0, y1, m0, m1 = y[:-1], y[1:], dy[:-1] * h, dy[1:] * h
+    # p(s) = y0 + m0 s + b s^2 + a s^3 on s in [0, 1]
+    b = 3 * (y1 - y0) - 2 * m0 - m1
+    a = 2 * (y0 - y1) + m0 + m1
+    qa, qb, qc = 3 * a, 2 * b, m0  # p'(s) = qa s^2 + qb s + qc
+    disc = jnp.maximum(qb**2 - 4 * qa * qc, 0.0)
+    root = jnp.sqrt(disc)
+    safe = jnp.where(jnp.abs(qa) > 0, qa, 1.0)
+    roots = jnp.stack([(-qb + root) / (2 * safe), (-qb - root) / (2 * safe)])
+    linear = jnp.where(jnp.abs(qb) > 0, -qc / jnp.where(jnp.abs(qb) > 0, qb, 1.0), 0.0)
+    roots = jnp.where(jnp.abs(qa) > 0, roots, linear)
+    roots = jnp.clip(roots, 0.0, 1.0)
+    values = y0 + m0 * roots + b * roots**2 + a * roots**3
+    return jnp.minimum(jnp.min(values), jnp.min(y)), jnp.maximum(jnp.max(values), jnp.max(y))
+
+
+def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameSettings):
+    """Integrate (2b) driven by the optimum's torque with this lane's equal steps; sample at
+    every step and on an equally spaced grid."""
+    duration = motion.duration
+    n_steps = frame_steps(params, duration, settings)
+
+    torque = boom_torque_along(params, motion)
+
+    def field(t, y, args):
+        phi, phi_dot = y
+        return phi_dot, frame_acceleration(params, phi, torque(t))
+
+    phi_start = frame_initial_angle(params, motion(0.0), settings.frame_start)
+    grid = jnp.linspace(0.0, 1.0, settings.n_grid) * duration
+    saveat = diffrax.SaveAt(
+        subs=[diffrax.SubSaveAt(t0=True, steps=True), diffrax.SubSaveAt(ts=grid)]
+    )
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        UnrolledDopri8(),
+        t0=0.0,
+        t1=duration,
+        dt0=duration / n_steps,
+        y0=(phi_start, jnp.zeros_like(phi_start)),
+        saveat=saveat,
+        stepsize_controller=diffrax.ConstantStepSize(),
+        max_steps=settings.max_steps + 2,  # round-off may add one sliver of a step at t1
+        throw=False,
+    )
+    (t_s, t_g), ((phi_s, phi_dot_s), (phi_g, phi_dot_g)) = sol.ts, sol.ys
+    # the step buffers are padded past the last step: repeat the last step there, so that the
+    # padding adds intervals of zero length
+    valid = jnp.isfinite(t_s)
+    last = jnp.sum(valid) - 1
+    steps = tuple(jnp.where(valid, x, x[last]) for x in (t_s, phi_s, phi_dot_s))
+    succeeded = sol.result == diffrax.RESULTS.successful
+    return n_steps, succeeded, steps, (t_g, phi_g, phi_dot_g)
+
+
+def solve_point(
+    params: BoomParameters,
+    manoeuvre: Manoeuvre,
+    criterion=RMSTorque(),
+    space: SplineSpace = SplineSpace(),
+    settings: MinimiseSettings = MinimiseSettings(),
+    frame: FrameSettings = FrameSettings(),
+) -> PointResult:
+    """Optimise one problem (`jboom.solve_motion`) and simulate the frame's response to the
+    optimum. Pure; `solve_batch` is its vmapped, sharded form (each lane equals this call)."""
+    result = solve_motion(params, manoeuvre, space, criterion, settings)
+    motion = result.motion
+    n_steps, succeeded, (t_s, phi_s, dphi_s), (t_g, phi_g, dphi_g) = _frame_response(
+        params, motion, frame
+    )
+    # RMS of phi - phi_eq(alpha): Simpson's rule on every step, phi at the midpoints from the
+    # cubic Hermite interpolant of the steps (both O(h^4))
+    t_m, phi_m = _hermite_midpoints(t_s, phi_s, dphi_s)
+    dev_s = phi_s - static_frame_angle(params, motion(t_s))
+    dev_m = phi_m - static_frame_angle(params, motion(t_m))
+    deviation_ms = jnp.sum(
+        jnp.diff(t_s) * (dev_s[:-1] ** 2 + 4 * dev_m**2 + dev_s[1:] ** 2) / 6
+    ) / (t_s[-1] - t_s[0])
+    phi_min, phi_max = _hermite_extrema(t_s, phi_s, dphi_s)
+    # psi = alpha - phi and the drive's peaks on the grid and at every step
+    t_all = jnp.concatenate([t_s, t_g])
+    alpha_all = motion(t_all)
+    torque_all = boom_torque(params, alpha_all, motion(t_all, 2))
+    psi_all = alpha_all - jnp.concatenate([phi_s, phi_g])
+    force_all = rod_force(params, torque_all, psi_all)
+    force_g = force_all[t_s.size :]
+
+    phi_end = static_frame_angle(params, manoeuvre.alpha_end)
+    omega = frame_natural_frequency(params)
+    residual = jnp.hypot(phi_g[-1] - phi_end, dphi_g[-1] / omega)
+    lever = jnp.min(jnp.sin(psi_all))
+    length = jnp.min(cylinder_length(params, psi_all))
+    finite = jnp.all(jnp.isfinite(psi_all)) & jnp.isfinite(residual)
+    if frame.n_save > 0:
+        t_save = jnp.linspace(0.0, 1.0, frame.n_save) * motion.duration
+        alpha_save = motion(t_save)
+        trajectories = (
+            t_save,
+            alpha_save,
+            jnp.interp(t_save, t_g, phi_g),  # linear between the n_grid samples
+            boom_torque(params, alpha_save, motion(t_save, 2)),
+        )
+    else:
+        trajectories = (jnp.zeros((0,), dtype=t_g.dtype),) * 4
+    return PointResult(
+        criterion=result.criterion,
+        status=result.status,
+        iterations=result.iterations,
+        decrement=result.decrement,
+        coefficients=motion.coefficients,
+        peak_torque=jnp.max(jnp.abs(torque_all)),
+        peak_rod_force=jnp.max(jnp.abs(force_all)),
+        rms_rod_force=jnp.sqrt(_trapezoid_mean(force_g**2, t_g)),
+        phi_min=phi_min,
+        phi_max=phi_max,
+        phi_deviation_rms=jnp.sqrt(deviation_ms),
+        residual_amplitude=residual,
+        psi_min=jnp.min(psi_all),
+        psi_max=jnp.max(psi_all),
+        frame_steps=n_steps,
+        frame_ok=succeeded & finite,
+        geometry_ok=(lever > _GEOMETRY_MARGIN) & (length > _GEOMETRY_MARGIN),
+        t=trajectories[0],
+        alpha=trajectories[1],
+        phi=trajectories[2],
+        torque=trajectories[3],
+    )
+
+
+def batch_size(*trees) -> int:
+    """The common leading-axis length of every array leaf of `trees` (a `ParameterError`
+    names the mismatch)."""
+    sizes = {
+        leaf.shape[0] if jnp.ndim(leaf) else None
+        for leaf in jax.tree.leaves(trees)
+        if eqx.is_array(leaf)
+    }
+    if None in sizes or len(sizes) != 1:
+        raise ParameterError(
+            "every array leaf of a batch needs the same leading axis; got leading sizes "
+            f"{sorted(s for s in sizes if s is not None)}"
+            + (" and scalar leaves (use jboom.broadcast_batch)" if None in sizes else "")
+            + "."
+        )
+    return sizes.pop()
+
+
+def broadcast_batch(tree, size: int | None = None):
+    """`tree` with every array leaf broadcast to a leading axis of length `size` (default:
+    the longest leading axis among its 1-D leaves). Scalars are repeated; 1-D leaves must
+    already have that length."""
+    leaves = [x for x in jax.tree.leaves(tree) if eqx.is_array_like(x)]
+    if size is None:
+        lengths = [np.shape(x)[0] for x in leaves if np.ndim(x) >= 1]
+        size = max(lengths, default=1)
+    return jax.tree.map(
+        lambda x: (
+            jnp.broadcast_to(x, (size, *np.shape(x)[1:]) if np.ndim(x) else (size,))
+            if eqx.is_array(x)
+            else x
+        ),
+        tree,
+    )
+
+
+def _take(tree, index):
+    return jax.tree.map(lambda x: x[index] if eqx.is_array(x) else x, tree)
+
+
+@eqx.filter_jit
+def _solve_sharded(batch, space, settings, frame, sharding):
+    def constrain(tree):
+        return jax.tree.map(
+            lambda x: jax.lax.with_sharding_constraint(x, sharding) if eqx.is_array(x) else x,
+            tree,
+        )
+
+    params, manoeuvre, criterion = constrain(batch)
+    result = jax.vmap(lambda p, m, c: solve_point(p, m, c, space, settings, frame))(
+        params, manoeuvre, criterion
+    )
+    return constrain(result)
+
+
+def solve_batch(
+    params: BoomParameters,
+    manoeuvre: Manoeuvre,
+    criterion=RMSTorque(),
+    space: SplineSpace = SplineSpace(),
+    settings: MinimiseSettings = MinimiseSettings(),
+    frame: FrameSettings = FrameSettings(),
+    devices=None,
+) -> PointResult:
+    """Optimise and simulate a batch of problems in one compiled call.
+
+    **Arguments:**
+    - `params`, `manoeuvre`: a batch (every array leaf with the same leading axis $B$;
+      `broadcast_batch` makes one).
+    - `criterion`: a criterion whose array leaves are all scalars (shared by every lane; it
+      is broadcast here) or all carry the axis $B$ (e.g. a weight per lane).
+    - `space`, `settings`, `frame`: shared static settings.
+    - `devices`: the devices to shard the batch over (default: all of `jax.devices()`). The
+      batch is padded to a multiple of their number (repeating its last lane), placed with a
+      `NamedSharding` that splits its axis over them, and the vmapped program is partitioned
+      by XLA's SPMD partitioner (see "Sharding" in the module's docstring). With several
+      processes (`jax.distributed.initialize`), every process calls this with the same batch
+      and `jax.devices()` spans them all; each computes its devices' lanes and every process
+      receives the whole result (NumPy arrays, gathered over the processes).
+
+    **Returns:** a `PointResult` whose leaves have the leading axis $B$. Lane $i$ equals
+    `solve_point` on lane $i$ alone; nothing is raised for a failed lane (read `status`,
+    `frame_ok`, `geometry_ok`).
+    """
+    size = batch_size(params, manoeuvre)
+    if all(jnp.ndim(x) == 0 for x in jax.tree.leaves(criterion) if eqx.is_array(x)):
+        criterion = broadcast_batch(criterion, size)
+    batch_size(params, manoeuvre, criterion)
+    batch = (params, manoeuvre, criterion)
+    devices = list(jax.devices() if devices is None else devices)
+    padded = -(-size // len(devices)) * len(devices)
+    if padded != size:
+        index = np.minimum(np.arange(padded), size - 1)
+        batch = _take(batch, index)
+    sharding = NamedSharding(Mesh(np.asarray(devices), ("points",)), PartitionSpec("points"))
+    if jax.process_count() > 1:  # every process holds the whole batch: place it from NumPy
+        batch = jax.tree.map(lambda x: np.asarray(x) if eqx.is_array(x) else x, batch)
+    batch = jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, batch)
+    result = _solve_sharded(batch, space, settings, frame, sharding)
+    if not all(x.is_fully_addressable for x in jax.tree.leaves(result)):
+        # several processes (jax.distributed): every process gets the whole result
+        from jax.experimental import multihost_utils
+
+        result = multihost_utils.process_allgather(result, tiled=True)
+    return _take(result, slice(0, size)) if padded != size else result

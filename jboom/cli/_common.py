@@ -1,0 +1,81 @@
+"""What every `jboom` command shares: JAX's configuration for the command line, the
+`--weight TERM=W` parser, and the error exit."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+
+def quick_compile_flags() -> list[str]:
+    """XLA flags for programs that run once: the CPU backend's LLVM optimisation level 0, and
+    (on jaxlib 0.10, where it was measured) XLA's classic loop emitters instead of its newer
+    fusion emitters, which compile several times slower. An unknown flag aborts XLA, so the
+    second is set only for the jaxlib versions known to have it."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    flags = ["--xla_backend_optimization_level=0"]
+    try:
+        jaxlib = tuple(int(part) for part in version("jaxlib").split(".")[:2])
+    except (PackageNotFoundError, ValueError):
+        return flags
+    if jaxlib == (0, 10):
+        flags.append("--xla_cpu_use_fusion_emitters=false")
+    return flags
+
+
+def configure_jax(quick_compile: bool = False) -> None:
+    """Configure JAX for the command line, before jboom's modules import it.
+
+    - float64 everywhere (the library itself never changes JAX's global configuration);
+    - JAX's persistent compilation cache in `~/.cache/jboom/jax` (or `JBOOM_CACHE_DIR`), so a
+      second run of the same command skips XLA compilation; `JBOOM_NO_CACHE=1` turns it off.
+      Compiled programs that hold host callbacks cannot be cached, and equinox's runtime
+      checks are host callbacks unless `EQX_ON_ERROR=nan`: the CLI sets that (unless the
+      environment already chooses), which turns a failed internal check into NaNs, and every
+      result is checked for finiteness and solver success before it is written.
+    - `quick_compile` (`jboom optimize`): XLA flags that trade run time for compile time
+      (`quick_compile_flags`), unless JAX was imported before this call (e.g. by a test) or
+      `XLA_FLAGS` already sets them. Such a command runs each of its programs once, in
+      milliseconds, after seconds of compilation. Measured on this project's 2-core CPU (jax
+      0.10.2): the optimiser compiles in 0.34 s instead of 1.44 s and the simulation in 0.59 s
+      instead of 1.99 s, their runs take 0.47 ms and 5.2 ms instead of 0.50 ms and 4.8 ms, and
+      the results agree to round-off (6e-16 relative in the RMS torque). `jboom sweep`, whose
+      programs run long, keeps XLA's defaults.
+    """
+    if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):
+        os.environ.setdefault("EQX_ON_ERROR", "nan")
+    flags = os.environ.get("XLA_FLAGS", "")
+    if quick_compile and "jax" not in sys.modules:
+        extra = [f for f in quick_compile_flags() if f.split("=")[0] not in flags]
+        os.environ["XLA_FLAGS"] = " ".join([flags, *extra]).strip()
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):
+        cache = os.environ.get("JBOOM_CACHE_DIR") or str(Path.home() / ".cache" / "jboom" / "jax")
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+def parse_weights(values) -> dict:
+    """`("deflection=1", "residual=10")` -> `{"deflection": 1.0, "residual": 10.0}`."""
+    weights = {}
+    for item in values:
+        name, sep, number = item.partition("=")
+        try:
+            weights[name.strip()] = float(number)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise click.BadParameter(f"expected TERM=WEIGHT (e.g. residual=10), got {item!r}.")
+    return weights
+
+
+def fail(error: Exception) -> None:
+    click.echo(f"Error: {error}", err=True)
+    sys.exit(1)

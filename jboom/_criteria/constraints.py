@@ -1,6 +1,7 @@
 """Constraints on a boom-mode motion: what they are, how they are scaled, how far a motion
 violates them. `jboom.optimise_motion(..., constraints=MotionConstraints(...))` imposes them
-by the augmented Lagrangian of `jboom._constrained`.
+by the augmented Lagrangian of `jboom._optim.augmented_lagrangian` or the SQP of
+`jboom._optim.sqp`.
 
 **Zero residual vibration** (`zero_residual=True`): the frame ends at rest in its equilibrium,
 $$\\varphi(T) = \\varphi_{eq}(\\alpha_T), \\qquad \\dot\\varphi(T) = 0,$$
@@ -84,8 +85,8 @@ MOTION_CONSTRAINED = ConstrainedSettings(
 )
 
 
-#: Solvers of a constrained motion: the augmented Lagrangian (`jboom._constrained`, any
-#: constraints) and SQP (`jboom._zero_residual`, the zero-residual condition alone).
+#: Solvers of a constrained motion: the augmented Lagrangian (`jboom._optim.augmented_lagrangian`,
+#: any constraints) and SQP (`jboom._problems.zero_residual`, the zero-residual condition alone).
 CONSTRAINED_METHODS = ("auto", "augmented_lagrangian", "sqp")
 
 
@@ -119,8 +120,8 @@ class MotionConstraints(eqx.Module):
       (default `MOTION_CONSTRAINED`); its `ctol` is also the SQP's.
     - `method` (static): `"auto"` (default), `"augmented_lagrangian"` or `"sqp"`: Newton-KKT
       steps with the criterion's exact Hessian and the constraint's Jacobian by the frame's
-      transition matrix (`jboom._zero_residual`, `jboom._sqp`; about 5 times faster than the
-      augmented Lagrangian, see docs/constraints.md). SQP takes the zero-residual condition
+      transition matrix (`jboom._problems.zero_residual`, `jboom._optim.sqp`; fewer simulations
+      than the augmented Lagrangian, docs/constraints.md). SQP takes the zero-residual condition
       alone (no bounds) and a criterion that needs no simulation; `"auto"` uses it exactly
       then (`resolved_method`), and the augmented Lagrangian otherwise.
     """

@@ -23,7 +23,7 @@ In boom mode the frame is driven by $-M = -(J\ddot\alpha + S\cos\alpha)$: the in
 $J\ddot\alpha$ is linear in $\alpha$ and is cancelled exactly; the gravity part $S\cos\alpha$ is not
 (a shifted sum of motions is not a shifted sum of their cosines), and the frame's own gravity
 term shifts its frequency slightly, so on the full model ZV/ZVD leave a small, nonzero residual
-(measured in `docs/baselines.md`).
+(`docs/baselines.md` tabulates it).
 
 The motions are `eqx.Module`s with the interface the criteria and `simulate` use
 (`__call__(t, derivative)`, `duration`, `on_quadrature`), so

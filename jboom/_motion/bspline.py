@@ -123,7 +123,7 @@ def derivative_matrix(n_control: int, degree: int, derivative: int) -> np.ndarra
     for _ in range(derivative):
         d, knots = _difference_coefficients(d, knots, p)
         p -= 1
-    # _difference_coefficients acts on the last axis; we want rows = derivative coefficients.
+    # _difference_coefficients acts on the last axis; the rows are to be derivative coefficients.
     return np.ascontiguousarray(d.T)
 
 

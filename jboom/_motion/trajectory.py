@@ -243,7 +243,7 @@ class BoomMotion(eqx.Module):
         return value / self.duration**derivative
 
     def piecewise(self) -> PiecewiseMotion:
-        """The same motion in piecewise-polynomial form (`jboom._bspline.taylor_matrix`):
+        """The same motion in piecewise-polynomial form (`jboom._motion.bspline.taylor_matrix`):
         cheaper to evaluate at scattered times, e.g. at every stage of an ODE solver."""
         matrix = jnp.asarray(_bspline.taylor_matrix(self.n_control, self.degree))
         return PiecewiseMotion(matrix @ self.coefficients, self.duration)

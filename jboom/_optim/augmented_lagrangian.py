@@ -29,7 +29,7 @@ that the preconditioner keeps up as $\\mu$ grows. With `"newton"` the exact Hess
 used instead (it needs forward-over-reverse derivatives of $f$ and $c$).
 
 Nothing here is specific to a problem: cylinder mode's terminal condition, boom mode's zero
-residual vibration and its bounds on speed, torque and rod force (`jboom._constraints`) all use
+residual vibration and its bounds on speed, torque and rod force (`jboom._criteria.constraints`) all use
 it.
 """
 

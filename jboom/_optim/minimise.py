@@ -123,8 +123,8 @@ def _modified_eigh(hessian, floor):
 
 def _newton_direction(hessian, grad, floor):
     """$-|H|_\\epsilon^{-1} g$: the exact Newton step by a Cholesky factorisation where $H$
-    is positive definite and well conditioned (the usual case near an optimum; about ten
-    times cheaper than an eigendecomposition for $n = 16$), the floored eigendecomposition
+    is positive definite and well conditioned (the usual case near an optimum; a factorisation
+    takes a fraction of an eigendecomposition's work), the floored eigendecomposition
     otherwise.
 
     The Cholesky step $d = -H^{-1} g$ is taken when the factorisation succeeds and the step's

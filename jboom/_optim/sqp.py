@@ -11,7 +11,7 @@ $$\\begin{bmatrix} B_k & A_k^\\top \\\\ A_k & 0 \\end{bmatrix}
 by the null-space method (section 16.2): $A_k^\\top = [Y\\ Z]\\,[R;\\,0]$ (QR),
 $p = Y p_Y + Z p_Z$ with $R^\\top p_Y = -c$ and
 $M p_Z = -Z^\\top(\\nabla f + B_k Y p_Y)$, where $M$ is the reduced Hessian $Z^\\top B_k Z$ with its
-eigenvalues replaced by their magnitudes, floored (as in `jboom._minimise`), so that $p_Z$ is a
+eigenvalues replaced by their magnitudes, floored (as in `jboom._optim.minimise`), so that $p_Z$ is a
 descent step even where $B_k$ is indefinite on the null space; then
 $R\\lambda_{k+1} = -Y^\\top(\\nabla f + B_k p)$.
 

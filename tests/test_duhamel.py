@@ -99,6 +99,7 @@ def test_vmapped_over_stiffness_equals_single_lanes():
         np.testing.assert_allclose(batched[i], single, rtol=1e-13, atol=1e-16)
 
 
+@pytest.mark.slow
 def test_torque_plus_residual_optimum_is_stationary_for_the_reference():
     """`solve_motion` of RMS torque + residual vibration with the Duhamel end state (Newton
     with the Gauss-Newton curvature): the reference (DOP853 variational equations) gives the

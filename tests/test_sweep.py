@@ -129,6 +129,7 @@ SHARDED = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sharded_over_four_devices_matches_one_device(batched):
     """5 lanes, padded to 8, over 4 host devices (in a subprocess): the same as on one."""
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4"

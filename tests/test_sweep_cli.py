@@ -127,6 +127,7 @@ def test_bad_input_is_a_clear_error_and_writes_nothing(tmp_path, args, needle):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_without_losing_or_repeating_a_point(tmp_path):
     """SIGKILL the sweep once its first chunk file is on disk, then resume it."""
     out = tmp_path / "killed"

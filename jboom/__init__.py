@@ -27,8 +27,6 @@ _EXPORTS = {
     "criterion_terms": "_criteria.criteria",
     "mean_square_torque": "_criteria.criteria",
     "mean_square_torque_rate": "_criteria.criteria",
-    "residual_amplitude": "_criteria.criteria",
-    "torque_rate": "_criteria.criteria",
     "CylinderResult": "_problems.cylinder",
     "CylinderSimulation": "_problems.cylinder",
     "cylinder_end_angles": "_problems.cylinder",
@@ -43,8 +41,10 @@ _EXPORTS = {
     "frame_energy": "_model.dynamics",
     "frame_natural_frequency": "_model.dynamics",
     "holding_torque": "_model.dynamics",
+    "residual_amplitude": "_model.dynamics",
     "rod_force": "_model.dynamics",
     "static_frame_angle": "_model.dynamics",
+    "torque_rate": "_model.dynamics",
     "GeometryError": "_errors",
     "JboomError": "_errors",
     "OptimisationError": "_errors",
@@ -77,6 +77,9 @@ _EXPORTS = {
     "frame_measures": "_simulation.frame",
     "integrate_frame": "_simulation.frame",
     "simulate": "_simulation.frame",
+    "Measures": "_simulation.measures",
+    "measure": "_simulation.measures",
+    "save_points_for": "_simulation.measures",
     "FrameSettings": "_studies.batch",
     "PointResult": "_studies.batch",
     "broadcast_batch": "_studies.batch",
@@ -121,8 +124,6 @@ if TYPE_CHECKING:
     from ._criteria.criteria import criterion_terms as criterion_terms
     from ._criteria.criteria import mean_square_torque as mean_square_torque
     from ._criteria.criteria import mean_square_torque_rate as mean_square_torque_rate
-    from ._criteria.criteria import residual_amplitude as residual_amplitude
-    from ._criteria.criteria import torque_rate as torque_rate
     from ._errors import GeometryError as GeometryError
     from ._errors import JboomError as JboomError
     from ._errors import OptimisationError as OptimisationError
@@ -136,8 +137,10 @@ if TYPE_CHECKING:
     from ._model.dynamics import frame_energy as frame_energy
     from ._model.dynamics import frame_natural_frequency as frame_natural_frequency
     from ._model.dynamics import holding_torque as holding_torque
+    from ._model.dynamics import residual_amplitude as residual_amplitude
     from ._model.dynamics import rod_force as rod_force
     from ._model.dynamics import static_frame_angle as static_frame_angle
+    from ._model.dynamics import torque_rate as torque_rate
     from ._model.parameters import BoomParameters as BoomParameters
     from ._motion.baselines import BASELINES as BASELINES
     from ._motion.baselines import ShapedMotion as ShapedMotion
@@ -178,6 +181,9 @@ if TYPE_CHECKING:
     from ._simulation.frame import frame_measures as frame_measures
     from ._simulation.frame import integrate_frame as integrate_frame
     from ._simulation.frame import simulate as simulate
+    from ._simulation.measures import Measures as Measures
+    from ._simulation.measures import measure as measure
+    from ._simulation.measures import save_points_for as save_points_for
     from ._studies.batch import FrameSettings as FrameSettings
     from ._studies.batch import PointResult as PointResult
     from ._studies.batch import broadcast_batch as broadcast_batch

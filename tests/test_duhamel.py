@@ -221,7 +221,7 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
     s = float(jboom.BoomParameters().static_moment)
     for i, c in enumerate(stiffness):
         motion = jboom.BoomMotion(jnp.asarray(batched.coefficients[i]), 1.0, space.degree)
-        ref = reference(motion, c, "zero", 201)
+        ref = reference(motion, c, "zero")
         d = s / (4.0 * c)
         expected = s * np.hypot(ref["rms_torque"] / s, ref["residual_amplitude"] / d)
         assert float(batched.criterion[i]) == pytest.approx(expected, rel=1e-9)

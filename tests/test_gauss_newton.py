@@ -91,7 +91,7 @@ def _scipy_loss(free):
     """The loss from the scipy reference: $(M_{rms}/S)^2 + (A_{res}/d)^2$, $d = S/(c l_2^2)$."""
     man = jboom.Manoeuvre()
     motion = SPACE.motion(np.asarray(free), man)
-    ref = reference(motion, STIFFNESS, "zero", 2)
+    ref = reference(motion, STIFFNESS, "zero")
     S = float(jboom.BoomParameters().static_moment)
     d = S / (STIFFNESS * 2.0**2)
     return (ref["rms_torque"] / S) ** 2 + (ref["residual_amplitude"] / d) ** 2

@@ -97,7 +97,7 @@ def test_open_loop_response_matches_scipy(frame_start):
     assert np.all(np.asarray(got.succeeded))
     np.testing.assert_array_equal(np.asarray(got.stiffness), stiffness)
     for i, c in enumerate(stiffness):
-        expected = _reference(motion, c, frame_start, 2001)
+        expected = _reference(motion, c, frame_start)
         for name, value in expected.items():
             assert float(getattr(got, name)[i]) == pytest.approx(value, rel=1e-8), (name, c)
 

@@ -45,7 +45,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ParameterError
-from .._model.dynamics import boom_torque, frame_natural_frequency, static_frame_angle
+from .._model.dynamics import (
+    boom_torque,
+    residual_amplitude,
+    residual_square,
+    torque_rate,
+)
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion
 from .._simulation.frame import FRAME_STARTS, SimulationSettings, frame_measures
@@ -74,12 +79,6 @@ TERMS = {
 }
 
 
-def torque_rate(params: BoomParameters, alpha, alpha_dot, alpha_dddot):
-    """Time derivative of the drive torque (4), N m/s:
-    $\\dot M = J\\dddot\\alpha - S\\dot\\alpha\\sin\\alpha$."""
-    return params.driven_inertia * alpha_dddot - params.static_moment * alpha_dot * jnp.sin(alpha)
-
-
 def mean_square_torque(params: BoomParameters, motion: BoomMotion, order: int = 8):
     """$\\frac1T\\int_0^T M^2\\,dt$ (N$^2$ m$^2$) by Gauss-Legendre quadrature of the spline."""
     _, weights, (alpha, _, alpha_ddot) = motion.on_quadrature(order, max_derivative=2)
@@ -91,24 +90,6 @@ def mean_square_torque_rate(params: BoomParameters, motion: BoomMotion, order: i
     """$\\frac1T\\int_0^T \\dot M^2\\,dt$ (N$^2$ m$^2$/s$^2$) by the same quadrature."""
     _, weights, (alpha, alpha_dot, _, alpha_dddot) = motion.on_quadrature(order, max_derivative=3)
     return jnp.sum(weights * torque_rate(params, alpha, alpha_dot, alpha_dddot) ** 2)
-
-
-def residual_amplitude(params: BoomParameters, alpha_end, phi_end, phi_dot_end):
-    """Residual vibration amplitude after the move (rad), boom mode (boom held at $\\alpha_T$):
-
-    $$A_{res} = \\sqrt{(\\varphi(T) - \\varphi_{eq}(\\alpha_T))^2 + (\\dot\\varphi(T)/\\omega)^2},
-    \\qquad \\omega = \\sqrt{c l_2^2/J_2},$$
-
-    the amplitude of the free oscillation $\\varphi_{eq} + A_{res}\\cos(\\omega t + \\cdot)$ that
-    (2b), linearised about $\\varphi_{eq}$, makes of the state at $T$ (exact for small
-    amplitudes, up to the gravity term's share $m_2 g\\,\\mathrm{arm}\\sin\\varphi_{eq}/c l_2^2$
-    of the stiffness, which `frame_natural_frequency` neglects)."""
-    return jnp.sqrt(_residual_square(params, alpha_end, phi_end, phi_dot_end))
-
-
-def _residual_square(params, alpha_end, phi_end, phi_dot_end):
-    offset = phi_end - static_frame_angle(params, alpha_end)
-    return offset**2 + (phi_dot_end / frame_natural_frequency(params, "boom")) ** 2
 
 
 def _nonnegative_array(name, value, hint=""):
@@ -299,7 +280,7 @@ class WeightedCriterion(eqx.Module):
                 if name in self.weights:
                     out[name] = value / scales[name] ** 2
             if "residual" in self.weights:
-                square = _residual_square(
+                square = residual_square(
                     params, motion(motion.duration), frame.phi_end, frame.phi_dot_end
                 )
                 out["residual"] = square / scales["residual"] ** 2

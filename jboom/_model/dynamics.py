@@ -7,6 +7,8 @@ and the frame's static equilibrium.
     F1 = M sqrt(a1^2 + a2^2 - 2 a1 a2 cos psi) / (a1 a2 sin psi)       (3)
     M  = (J1 + m l1^2) a'' + (m + m1/2) g l1 cos a                     (4)
 
+and the residual vibration after the move, $A_{res}$ (design notes).
+
 Every function is elementwise in its array arguments and works under `jit`, `vmap` and `grad`.
 """
 
@@ -27,14 +29,23 @@ __all__ = [
     "frame_energy",
     "frame_natural_frequency",
     "holding_torque",
+    "residual_amplitude",
+    "residual_square",
     "rod_force",
     "static_frame_angle",
+    "torque_rate",
 ]
 
 
 def boom_torque(params: BoomParameters, alpha, alpha_ddot):
     """Drive torque (eq. 4), N m: $M = J \\ddot\\alpha + S \\cos\\alpha$."""
     return params.driven_inertia * alpha_ddot + params.static_moment * jnp.cos(alpha)
+
+
+def torque_rate(params: BoomParameters, alpha, alpha_dot, alpha_dddot):
+    """Time derivative of the drive torque (4), N m/s:
+    $\\dot M = J\\dddot\\alpha - S\\dot\\alpha\\sin\\alpha$."""
+    return params.driven_inertia * alpha_dddot - params.static_moment * alpha_dot * jnp.sin(alpha)
 
 
 def holding_torque(params: BoomParameters, alpha):
@@ -135,6 +146,25 @@ def frame_natural_frequency(params: BoomParameters, mode: str = "boom"):
     else:
         raise ValueError(f"mode must be 'boom' or 'cylinder', got {mode!r}")
     return jnp.sqrt(params.frame_spring_stiffness / inertia)
+
+
+def residual_amplitude(params: BoomParameters, alpha_end, phi_end, phi_dot_end):
+    """Residual vibration amplitude after the move (rad), boom mode (boom held at $\\alpha_T$):
+
+    $$A_{res} = \\sqrt{(\\varphi(T) - \\varphi_{eq}(\\alpha_T))^2 + (\\dot\\varphi(T)/\\omega)^2},
+    \\qquad \\omega = \\sqrt{c l_2^2/J_2},$$
+
+    the amplitude of the free oscillation $\\varphi_{eq} + A_{res}\\cos(\\omega t + \\cdot)$ that
+    (2b), linearised about $\\varphi_{eq}$, makes of the state at $T$ (exact for small
+    amplitudes, up to the gravity term's share $m_2 g\\,\\mathrm{arm}\\sin\\varphi_{eq}/c l_2^2$
+    of the stiffness, which `frame_natural_frequency` neglects)."""
+    return jnp.sqrt(residual_square(params, alpha_end, phi_end, phi_dot_end))
+
+
+def residual_square(params: BoomParameters, alpha_end, phi_end, phi_dot_end):
+    """$A_{res}^2$ (rad$^2$) of `residual_amplitude` (smooth where $A_{res} = 0$)."""
+    offset = phi_end - static_frame_angle(params, alpha_end)
+    return offset**2 + (phi_dot_end / frame_natural_frequency(params, "boom")) ** 2
 
 
 def check_geometry(

@@ -27,8 +27,9 @@ import numpy as np  # noqa: E402
 import jboom  # noqa: E402
 from jboom._io.files import json_bytes, write_directory  # noqa: E402
 from jboom._io.provenance import provenance  # noqa: E402
-from jboom._motion.baselines import BASELINES, baseline_motion, motion_measures  # noqa: E402
+from jboom._motion.baselines import BASELINES, baseline_motion  # noqa: E402
 from jboom._simulation.frame import SimulationSettings, fixed_steps_for  # noqa: E402
+from jboom._simulation.measures import motion_measures  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {

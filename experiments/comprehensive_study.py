@@ -33,7 +33,7 @@ import jboom  # noqa: E402
 from jboom._io.files import json_bytes, write_directory  # noqa: E402
 from jboom._io.plotting import figure_png, pyplot  # noqa: E402
 from jboom._io.provenance import provenance  # noqa: E402
-from jboom._motion.baselines import motion_measures  # noqa: E402
+from jboom._simulation.measures import motion_measures  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {

@@ -18,7 +18,6 @@ _EXPORTS = {
     "baseline_motion": "_motion.baselines",
     "cubic_motion": "_motion.baselines",
     "input_shaped_motion": "_motion.baselines",
-    "motion_measures": "_motion.baselines",
     "quintic_motion": "_motion.baselines",
     "RMSTorque": "_criteria.criteria",
     "TERMS": "_criteria.criteria",
@@ -79,6 +78,7 @@ _EXPORTS = {
     "simulate": "_simulation.frame",
     "Measures": "_simulation.measures",
     "measure": "_simulation.measures",
+    "motion_measures": "_simulation.measures",
     "save_points_for": "_simulation.measures",
     "FrameSettings": "_studies.batch",
     "PointResult": "_studies.batch",
@@ -147,7 +147,6 @@ if TYPE_CHECKING:
     from ._motion.baselines import baseline_motion as baseline_motion
     from ._motion.baselines import cubic_motion as cubic_motion
     from ._motion.baselines import input_shaped_motion as input_shaped_motion
-    from ._motion.baselines import motion_measures as motion_measures
     from ._motion.baselines import quintic_motion as quintic_motion
     from ._motion.trajectory import END_CONDITIONS as END_CONDITIONS
     from ._motion.trajectory import BoomMotion as BoomMotion
@@ -183,6 +182,7 @@ if TYPE_CHECKING:
     from ._simulation.frame import simulate as simulate
     from ._simulation.measures import Measures as Measures
     from ._simulation.measures import measure as measure
+    from ._simulation.measures import motion_measures as motion_measures
     from ._simulation.measures import save_points_for as save_points_for
     from ._studies.batch import FrameSettings as FrameSettings
     from ._studies.batch import PointResult as PointResult

@@ -121,14 +121,3 @@ def test_cylinder_default_space_keeps_ends_and_monotone(ends, monotone):
     )
     space = config.space()
     assert (space.n_control, space.ends, space.monotone) == (79, ends, monotone)
-
-
-def test_reversal_is_the_largest_backward_travel():
-    from jboom._studies.optimize_run import _reversal
-
-    deg = np.deg2rad
-    # forward 0 -> 10, back to 7 (3 deg), forward to 20, back to 18 (2 deg), on to 30
-    up = deg(np.array([0.0, 10.0, 7.0, 20.0, 18.0, 30.0]))
-    assert _reversal(up, up[0], up[-1]) == pytest.approx(3.0, rel=1e-12)
-    assert _reversal(-up, -up[0], -up[-1]) == pytest.approx(3.0, rel=1e-12)  # a move down
-    assert _reversal(np.sort(up), 0.0, 1.0) == 0.0

@@ -128,3 +128,14 @@ def test_save_points_resolve_the_frame():
     omega = math.sqrt(5e5 * 4.0 / (100.0 * 4.0 / 3.0))
     assert jboom.save_points_for(PAPER, 3.0) == math.ceil(20 * 3.0 * omega / (2 * math.pi)) + 1
     assert jboom.save_points_for(PAPER, 0.1) == 201
+
+
+def test_reversal_is_the_largest_backward_travel():
+    from jboom._simulation.measures import _reversal
+
+    # forward 0 -> 10, back to 7 (3 deg), forward to 20, back to 18 (2 deg), on to 30: step
+    # ends 0, 7, 18 and turning points 10, 20, 30 (the last step without one)
+    left, root, right = np.array([0.0, 7.0, 18.0]), np.array([10.0, 20.0, 30.0]), np.array([30.0])
+    assert float(_reversal(left, root, right, 1.0)) == pytest.approx(3.0, rel=1e-12)
+    assert float(_reversal(-left, -root, -right, -1.0)) == pytest.approx(3.0, rel=1e-12)
+    assert float(_reversal(left, left, right, 1.0)) == 0.0

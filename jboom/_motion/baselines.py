@@ -49,7 +49,6 @@ __all__ = [
     "baseline_motion",
     "cubic_motion",
     "input_shaped_motion",
-    "motion_measures",
     "quintic_motion",
 ]
 
@@ -192,27 +191,3 @@ def baseline_motion(name: str, params: BoomParameters, manoeuvre: Manoeuvre) -> 
     if name in ("zv", "zvd"):
         return input_shaped_motion(params, manoeuvre, name)
     raise ParameterError(f"unknown baseline {name!r}; choose one of {BASELINES}.")
-
-
-def motion_measures(
-    params: BoomParameters, motion, *, frame_start: str = "equilibrium", order: int = 8
-) -> dict:
-    """What the comparison tables report for a motion (`BoomMotion` or `ShapedMotion`), as
-    Python floats: `rms_torque` (N m) and `rms_torque_rate` (N m/s) by quadrature, `peak_torque`
-    (N m, on 2001 points), and `residual_amplitude` (deg), the closed-form $A_{res}$ of the
-    frame's state at $T$ from an adaptive diffrax simulation of (2b) started at `frame_start`
-    (default: static equilibrium, so that only the move excites the frame). For a cubic the
-    RMS torque rate is that of the open interval $(0, T)$: the torque's jumps at the ends
-    (by $6J\\Delta/T^2$) are left out."""
-    from .._criteria.criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
-    from .._simulation.frame import check_simulation, simulate
-
-    sim = simulate(params, motion, frame_start=frame_start, n_save=2001)
-    check_simulation(sim)
-    residual = residual_amplitude(params, motion(motion.duration), sim.phi[-1], sim.phi_dot[-1])
-    return {
-        "rms_torque": float(jnp.sqrt(mean_square_torque(params, motion, order))),
-        "rms_torque_rate": float(jnp.sqrt(mean_square_torque_rate(params, motion, order))),
-        "peak_torque": float(jnp.max(jnp.abs(sim.torque))),
-        "residual_amplitude": float(np.rad2deg(residual)),
-    }

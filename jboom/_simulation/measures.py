@@ -54,9 +54,9 @@ from .._model.dynamics import (
 )
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion
-from .frame import fixed_steps_for
+from .frame import check_simulation, fixed_steps_for, simulate
 
-__all__ = ["Measures", "measure", "save_points_for"]
+__all__ = ["Measures", "measure", "motion_measures", "save_points_for"]
 
 #: Where a step's end values are taken, as a fraction of the step inside it (one-sided limits).
 _INSIDE = 1e-11
@@ -385,3 +385,23 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
         peak_rod_force=_peak(low["rod_force"], high["rod_force"]),
         rms_rod_force=jnp.sqrt(jnp.sum(step_weights * force**2)),
     )
+
+
+def motion_measures(params: BoomParameters, motion, *, frame_start: str = "zero") -> dict:
+    """What the comparison tables report for a motion (`BoomMotion` or `ShapedMotion`), as
+    Python floats: `rms_torque` (N m), `rms_torque_rate` (N m/s), `peak_torque` (N m) and
+    `residual_amplitude` (deg), by `measure` from an adaptive `jboom.simulate` of (2b) started
+    at `frame_start` (`"zero"` or `"equilibrium"`) on the grid of `save_points_for`; raises
+    `SimulationError` if the simulation fails. For a cubic the RMS torque rate is that of the
+    open interval $(0, T)$: the torque's jumps at the ends (by $6J\\Delta/T^2$) are left out,
+    and the peak torque is the larger one-sided limit there."""
+    n_save = save_points_for(params, motion.duration)
+    sim = simulate(params, motion, frame_start=frame_start, n_save=n_save)
+    check_simulation(sim)
+    m = measure(params, motion, sim.t, sim.phi, sim.phi_dot)
+    return {
+        "rms_torque": float(m.rms_torque),
+        "rms_torque_rate": float(m.rms_torque_rate),
+        "peak_torque": float(m.peak_torque),
+        "residual_amplitude": float(np.rad2deg(m.residual_amplitude)),
+    }

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import math
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._criteria.constraints import check_feasible
-from .._criteria.criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
 from .._errors import OptimisationError
 from .._model.dynamics import check_geometry
 from .._motion.trajectory import BoomMotion
@@ -19,6 +18,7 @@ from .._optim.minimise import Status
 from .._problems.boom import OptimisationResult, optimise_motion
 from .._problems.config import OptimizeConfig
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
+from .._simulation.measures import Measures, measure, save_points_for
 
 __all__ = ["OptimizeRun", "run_optimize"]
 
@@ -48,26 +48,6 @@ class OptimizeRun:
         return arrays
 
 
-def _rms(values, t):
-    return float(np.sqrt(np.trapezoid(np.asarray(values) ** 2, np.asarray(t)) / float(t[-1])))
-
-
-def _overshoot(alpha, alpha_start: float, alpha_end: float) -> float:
-    """How far (deg) the sampled motion passes beyond its end angles, in either direction:
-    $\\max(\\max_t \\alpha - \\max(\\alpha_0, \\alpha_T),\\ \\min(\\alpha_0, \\alpha_T) - \\min_t\\alpha, 0)$."""
-    alpha = np.rad2deg(np.asarray(alpha))
-    high, low = max(alpha_start, alpha_end), min(alpha_start, alpha_end)
-    return float(max(np.max(alpha) - high, low - np.min(alpha), 0.0))
-
-
-def _reversal(values, start: float, end: float) -> float:
-    """The largest retreat (deg) of sampled angles against the direction of the move from
-    `start` to `end`: $\\max_t \\max_{t' \\le t} \\sigma(v(t') - v(t))$, $\\sigma = \\mathrm{sign}(end -
-    start)$; 0 when they never move backwards."""
-    forward = np.sign(end - start) * np.rad2deg(np.asarray(values))
-    return float(np.max(np.maximum.accumulate(forward) - forward))
-
-
 def _criterion_name(config: OptimizeConfig) -> str:
     """`rms_torque` (eq. 5), `torque_rate` (the comprehensive criterion) or `weighted`."""
     if any(w != 0 for name, w in config.weights.items() if name != "torque"):
@@ -77,22 +57,30 @@ def _criterion_name(config: OptimizeConfig) -> str:
     return "torque_rate" if config.rate_weight > 0 else "rms_torque"
 
 
-@eqx.filter_jit
-def _measures(params, motion, simulation):
-    """RMS torque, RMS torque rate and residual amplitude (rad), in one compiled call (eager
-    evaluation would compile each small operation separately, seconds in a cold process)."""
-    residual = residual_amplitude(
-        params, motion(motion.duration), simulation.phi[-1], simulation.phi_dot[-1]
-    )
-    rms = jnp.sqrt(mean_square_torque(params, motion))
-    return rms, jnp.sqrt(mean_square_torque_rate(params, motion)), residual
+def _refinement(params, duration, n_save: int) -> int:
+    """The integer factor by which the saved grid of `n_save` points is refined for `measure`
+    (`save_points_for`): the written arrays are every such point of the finer grid."""
+    needed = save_points_for(params, duration)
+    return max(1, math.ceil((needed - 1) / (n_save - 1)))
 
 
-def _simulate_and_measure(params, motion, config: OptimizeConfig, settings: SimulationSettings):
+def _simulate_and_measure(params, motion, frame_start: str, n_save: int, settings):
+    """One simulation on the grid of `n_save` points refined for `measure`, and the measures;
+    returns the simulation on the fine grid, its refinement factor and the measures."""
+    factor = _refinement(params, motion.duration, n_save)
     simulation = simulate(
-        params, motion, frame_start=config.frame_start, n_save=config.n_save, settings=settings
+        params, motion, frame_start=frame_start, n_save=(n_save - 1) * factor + 1, settings=settings
     )
-    return simulation, _measures(params, motion, simulation)
+    return (
+        simulation,
+        factor,
+        measure(params, motion, simulation.t, simulation.phi, simulation.phi_dot),
+    )
+
+
+def _every(simulation: Simulation, factor: int) -> Simulation:
+    """Every `factor`-th time of a simulation held in NumPy arrays."""
+    return jax.tree.map(lambda x: x[::factor] if np.ndim(x) == 1 else x, simulation)
 
 
 def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
@@ -103,7 +91,9 @@ def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
     Whatever goes wrong here is repeated, and reported, by the real call."""
     ramp = np.linspace(float(manoeuvre.alpha_start), float(manoeuvre.alpha_end), space.n_control)
     start = BoomMotion(jnp.asarray(ramp), manoeuvre.duration, space.degree)
-    jax.block_until_ready(_simulate_and_measure(params, start, config, settings))
+    jax.block_until_ready(
+        _simulate_and_measure(params, start, config.frame_start, config.n_save, settings)
+    )
 
 
 def run_optimize(config: OptimizeConfig) -> OptimizeRun:
@@ -138,20 +128,20 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
             f"{Status(int(result.status)).name}, Newton decrement {float(result.decrement):.3g}"
             f" > gtol {config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
         )
-    simulation, measures = _simulate_and_measure(params, result.motion, config, settings)
+    simulation, factor, measures = _simulate_and_measure(
+        params, result.motion, config.frame_start, config.n_save, settings
+    )
     # NumPy from here on (eager JAX would compile every small operation: seconds when cold).
     simulation, measures = jax.tree.map(np.asarray, (simulation, measures))
     check_simulation(simulation, settings)
     check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
-    rms_torque, rms_torque_rate, residual = measures
+    simulation = _every(simulation, factor)
     summary = _summary(
         config,
         criterion,
-        simulation,
+        measures,
         criterion_value=float(result.criterion),
-        rms_torque=float(rms_torque),
-        rms_torque_rate=float(rms_torque_rate),
-        residual=float(residual),
+        residual=float(measures.residual_amplitude),
         iterations=int(result.iterations),
         decrement=None if result.violation is not None else float(result.decrement),
     )
@@ -185,34 +175,37 @@ def _constraint_summary(config: OptimizeConfig, result: OptimisationResult) -> d
     }
 
 
-def _summary(
-    config, criterion, sim, *, criterion_value, rms_torque, rms_torque_rate, residual, **run
-) -> dict:
-    """The JSON summary's keys common to both modes; `run` holds the iteration counts."""
+def _summary(config, criterion, measures: Measures, *, criterion_value, residual, **run) -> dict:
+    """The JSON summary's keys common to both modes (`measures` of the boom's motion, in
+    NumPy; `residual` in rad); `run` holds the iteration counts."""
+
+    def deg(value):
+        return float(np.rad2deg(value))
+
     return {
-        "rms_torque": float(rms_torque),
-        "rms_torque_rate": float(rms_torque_rate),
-        "peak_torque": float(np.max(np.abs(sim.torque))),
+        "rms_torque": float(measures.rms_torque),
+        "rms_torque_rate": float(measures.rms_torque_rate),
+        "peak_torque": float(measures.peak_torque),
         "criterion": float(criterion_value),
         "criterion_name": _criterion_name(config),
         "weights": {name: float(w) for name, w in criterion.weights.items()},
         "rate_weight": float(config.rate_weight),
         "ends": config.ends,
         "monotone": bool(config.monotone),
-        "overshoot": _overshoot(sim.alpha, config.alpha_start, config.alpha_end),
-        "psi_reversal": _reversal(sim.psi, sim.psi[0], sim.psi[-1]),
-        "residual_amplitude": float(np.rad2deg(residual)),
+        "overshoot": deg(measures.overshoot),
+        "psi_reversal": deg(measures.psi_reversal),
+        "residual_amplitude": deg(residual),
         "duration": float(config.duration),
         "converged": True,
         **run,
-        "alpha_min": float(np.rad2deg(np.min(sim.alpha))),
-        "alpha_max": float(np.rad2deg(np.max(sim.alpha))),
-        "phi_min": float(np.rad2deg(np.min(sim.phi))),
-        "phi_max": float(np.rad2deg(np.max(sim.phi))),
-        "psi_min": float(np.rad2deg(np.min(sim.psi))),
-        "psi_max": float(np.rad2deg(np.max(sim.psi))),
-        "peak_rod_force": float(np.max(np.abs(sim.rod_force))),
-        "rms_rod_force": _rms(sim.rod_force, sim.t),
+        "alpha_min": deg(measures.alpha_min),
+        "alpha_max": deg(measures.alpha_max),
+        "phi_min": deg(measures.phi_min),
+        "phi_max": deg(measures.phi_max),
+        "psi_min": deg(measures.psi_min),
+        "psi_max": deg(measures.psi_max),
+        "peak_rod_force": float(measures.peak_rod_force),
+        "rms_rod_force": float(measures.rms_rod_force),
         "frame_start": config.frame_start,
         "mode": config.mode,
         "units": {
@@ -250,16 +243,23 @@ def _run_cylinder(config: OptimizeConfig) -> OptimizeRun:
         params, config.manoeuvre(), config.space(), criterion, n_save=config.n_save
     )
     boom = result.boom
-    _, rms_torque_rate, _ = _measures(params, result.motion, result.simulation)
-    simulation, check = jax.tree.map(np.asarray, (result.simulation, result.check))
+    # the measures of the boom's motion (its frame from equilibrium: the cylinder-mode start)
+    fine = simulate(
+        params,
+        result.motion,
+        frame_start="equilibrium",
+        n_save=save_points_for(params, result.motion.duration),
+    )
+    measures = measure(params, result.motion, fine.t, fine.phi, fine.phi_dot)
+    simulation, check, measures = jax.tree.map(
+        np.asarray, (result.simulation, result.check, measures)
+    )
     check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
     summary = _summary(
         config,
         criterion,
-        simulation,
+        measures,
         criterion_value=float(result.criterion),
-        rms_torque=float(result.rms_torque),
-        rms_torque_rate=float(rms_torque_rate),
         residual=float(check.residual_amplitude),
         iterations=int(boom.iterations),
         outer_iterations=int(boom.outer_iterations),

@@ -34,18 +34,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._criteria.criteria import mean_square_torque, residual_amplitude
 from .._errors import ParameterError
-from .._model.dynamics import static_frame_angle
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion
-from .._simulation.frame import (
-    FRAME_STARTS,
-    SimulationSettings,
-    fixed_steps_for,
-    frame_measures,
-    simulate,
-)
+from .._simulation.frame import FRAME_STARTS, SimulationSettings, fixed_steps_for, simulate
+from .._simulation.measures import measure, save_points_for
 
 __all__ = ["AGGREGATES", "OpenLoopResponse", "RobustCriterion", "open_loop_response"]
 
@@ -145,15 +138,15 @@ class RobustCriterion(eqx.Module):
 
 
 class OpenLoopResponse(eqx.Module):
-    """The frame's response to one motion at each stiffness of a set (leading axis: the set).
+    """The frame's response to one motion at each stiffness of a set (leading axis: the set),
+    from `jboom.measure` (extremes of the continuous solution).
 
     - `stiffness` (N/m); `rms_torque` (N m; boom mode: the same for every stiffness);
-    - `deflection_max`: max over the grid of $|\\varphi - \\varphi_{eq}(\\alpha(t))|$ (rad);
-    - `deflection_rms`: RMS of $\\varphi - \\varphi_{eq}(\\alpha(t))$ over $[0, T]$ (rad, from the
-      integral carried as an ODE state);
+    - `deflection_max`: $\\max_t|\\varphi - \\varphi_{eq}(\\alpha(t))|$ (rad);
+    - `deflection_rms`: RMS of $\\varphi - \\varphi_{eq}(\\alpha(t))$ over $[0, T]$ (rad);
     - `residual_amplitude`: $A_{res}$ after the move (rad);
-    - `peak_rod_force`: max over the grid of $|F_1|$ (N); `rms_rod_force` (N);
-    - `phi_min` (rad): the lowest frame angle on the grid; `psi_min`, `psi_max` (rad);
+    - `peak_rod_force`: $\\max_t|F_1|$ (N); `rms_rod_force` (N);
+    - `phi_min` (rad): the lowest frame angle; `psi_min`, `psi_max` (rad);
     - `criterion`: the given criterion's value at each stiffness (NaN if none was given);
     - `succeeded`: both integrations succeeded.
     """
@@ -173,28 +166,25 @@ class OpenLoopResponse(eqx.Module):
 
 
 @eqx.filter_jit
-def _open_loop(params, motion, stiffness, criterion, frame_start, n_grid, settings):
+def _open_loop(params, motion, stiffness, criterion, frame_start, n_save, settings):
     def one(c):
         p = with_stiffness(params, c)
-        sim = simulate(p, motion, frame_start=frame_start, n_save=n_grid, settings=settings)
-        measures = frame_measures(p, motion, frame_start=frame_start, n_grid=2, settings=settings)
-        deviation = sim.phi - static_frame_angle(p, sim.alpha)
+        sim = simulate(p, motion, frame_start=frame_start, n_save=n_save, settings=settings)
+        m = measure(p, motion, sim.t, sim.phi, sim.phi_dot)
         value = jnp.nan if criterion is None else criterion(p, motion)
         return OpenLoopResponse(
             stiffness=c,
-            rms_torque=jnp.sqrt(mean_square_torque(p, motion)),
-            deflection_max=jnp.max(jnp.abs(deviation)),
-            deflection_rms=jnp.sqrt(measures.mean_square_deflection),
-            residual_amplitude=residual_amplitude(
-                p, sim.alpha[-1], measures.phi_end, measures.phi_dot_end
-            ),
-            peak_rod_force=jnp.max(jnp.abs(sim.rod_force)),
-            rms_rod_force=jnp.sqrt(measures.mean_square_rod_force),
-            phi_min=jnp.min(sim.phi),
-            psi_min=jnp.min(sim.psi),
-            psi_max=jnp.max(sim.psi),
+            rms_torque=m.rms_torque,
+            deflection_max=m.deflection_max,
+            deflection_rms=m.deflection_rms,
+            residual_amplitude=m.residual_amplitude,
+            peak_rod_force=m.peak_rod_force,
+            rms_rod_force=m.rms_rod_force,
+            phi_min=m.phi_min,
+            psi_min=m.psi_min,
+            psi_max=m.psi_max,
             criterion=jnp.asarray(value, dtype=float),
-            succeeded=sim.succeeded & measures.succeeded,
+            succeeded=sim.succeeded,
         )
 
     return jax.vmap(one)(stiffness)
@@ -206,20 +196,21 @@ def open_loop_response(
     stiffness,
     *,
     criterion=None,
-    frame_start: str = "equilibrium",
+    frame_start: str = "zero",
     steps_per_period: int = 20,
-    samples_per_period: int = 32,
-    min_samples: int = 2001,
+    samples_per_period: int = 20,
+    min_samples: int = 201,
 ) -> OpenLoopResponse:
     """Execute `motion` open-loop (boom mode: the same $\\alpha(t)$) at every stiffness in
     `stiffness` (N/m, 1-D), vmapped, and return the frame's response (`OpenLoopResponse`).
 
-    Both integrations (`jboom.simulate` for the time histories, `jboom.frame_measures` for the
-    RMS integrals and the state at $T$) use equal Dopri8 steps, `steps_per_period` per period of
-    the stiffest value (`jboom.fixed_steps_for`: 20 give about 1e-10 relative). The maxima are
-    taken on an even grid of at least `samples_per_period` samples per period of the stiffest
-    value (and `min_samples`). `criterion`, if given, is evaluated at every stiffness too (its
-    own simulation settings apply). Sizes come from the concrete inputs: call it outside `jit`.
+    The frame (from `frame_start`, `"zero"` or `"equilibrium"`) is integrated by
+    `jboom.simulate` with equal Dopri8 steps, `steps_per_period` per period of the stiffest
+    value (`jboom.fixed_steps_for`: 20 give about 1e-10 relative), and saved on an even grid of
+    `samples_per_period` points per period of the stiffest value (at least `min_samples`,
+    `jboom.save_points_for`), from which `jboom.measure` gives the extremes and RMS values.
+    `criterion`, if given, is evaluated at every stiffness too (its own simulation settings
+    apply). Sizes come from the concrete inputs: call it outside `jit`.
     """
     if frame_start not in FRAME_STARTS:
         raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
@@ -230,10 +221,8 @@ def open_loop_response(
         with_stiffness(params, c).__check_init__()
     stiffest = with_stiffness(params, stiffness.max())
     duration = float(np.asarray(motion.duration))
-    steps = fixed_steps_for(stiffest, duration, steps_per_period)
-    periods = steps / steps_per_period
-    n_grid = max(min_samples, int(np.ceil(samples_per_period * periods)) + 1)
-    settings = SimulationSettings(fixed_steps=steps)
+    settings = SimulationSettings(fixed_steps=fixed_steps_for(stiffest, duration, steps_per_period))
+    n_save = max(min_samples, save_points_for(stiffest, duration, samples_per_period))
     return _open_loop(
-        params, motion, jnp.asarray(stiffness), criterion, frame_start, n_grid, settings
+        params, motion, jnp.asarray(stiffness), criterion, frame_start, n_save, settings
     )

@@ -59,6 +59,8 @@ _EXPORTS = {
     "SQPResult": "_optim.sqp",
     "SQPSettings": "_optim.sqp",
     "sqp": "_optim.sqp",
+    "OPTIONS": "_problems.schema",
+    "Problem": "_problems.problem",
     "OptimisationResult": "_problems.boom",
     "optimise_motion": "_problems.boom",
     "solve_constrained_motion": "_problems.boom",
@@ -168,6 +170,8 @@ if TYPE_CHECKING:
     from ._problems.cylinder import held_frame_angle as held_frame_angle
     from ._problems.cylinder import optimise_cylinder_motion as optimise_cylinder_motion
     from ._problems.cylinder import simulate_cylinder as simulate_cylinder
+    from ._problems.problem import Problem as Problem
+    from ._problems.schema import OPTIONS as OPTIONS
     from ._simulation.frame import FRAME_STARTS as FRAME_STARTS
     from ._simulation.frame import FrameMeasures as FrameMeasures
     from ._simulation.frame import Simulation as Simulation

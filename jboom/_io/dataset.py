@@ -54,12 +54,12 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
     import xarray as xr
 
     from .._optim.minimise import Status
-    from .._studies.sweep import SWEEPABLE
+    from .._problems.schema import OPTIONS
 
     dims = [a.name for a in config.axes]
     shape = config.shape
     coords = {
-        a.name: (a.name, a.values, {"units": SWEEPABLE[a.name][0], "spacing": a.spacing})
+        a.name: (a.name, a.values, {"units": OPTIONS[a.name].unit, "spacing": a.spacing})
         for a in config.axes
     }
     data = {}
@@ -78,8 +78,9 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
         fields["coefficients"].reshape(*shape, -1) * _DEG,
         {"units": "deg", "long_name": "optimal B-spline control points of alpha(t/T)"},
     )
-    if config.n_save > 0:
-        fraction = np.linspace(0.0, 1.0, config.n_save)
+    n_save = config.problem.n_save
+    if n_save > 0:
+        fraction = np.linspace(0.0, 1.0, n_save)
         coords["time_fraction"] = ("time_fraction", fraction, {"long_name": "t / T"})
         for name, scale, unit in (
             ("alpha", _DEG, "deg"),
@@ -101,10 +102,10 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
         "provenance": json.dumps(provenance),
         "criterion_name": config.criterion_name,
         "mode": "boom",
-        "frame_start": config.base().frame_start,
+        "frame_start": config.problem.frame_start,
         "frame_integration": (
-            f"Dopri8, equal steps per lane: max({config.min_steps}, "
-            f"ceil({config.steps_per_period} * w T / 2 pi)), w = sqrt(c l2^2 / J2)"
+            f"Dopri8, equal steps per lane: max({config.runner['min_steps']}, "
+            f"ceil({config.runner['steps_per_period']} * w T / 2 pi)), w = sqrt(c l2^2 / J2)"
         ),
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)

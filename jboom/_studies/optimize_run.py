@@ -12,12 +12,12 @@ import numpy as np
 
 from .._criteria.constraints import check_feasible
 from .._criteria.criteria import mean_square_torque, mean_square_torque_rate, residual_amplitude
-from .._errors import OptimisationError
+from .._errors import OptimisationError, ParameterError
 from .._model.dynamics import check_geometry
 from .._motion.trajectory import BoomMotion
 from .._optim.minimise import Status
 from .._problems.boom import OptimisationResult, optimise_motion
-from .._problems.config import OptimizeConfig
+from .._problems.problem import Problem
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
 
 __all__ = ["OptimizeRun", "run_optimize"]
@@ -28,7 +28,7 @@ class OptimizeRun:
     """The outcome of one run: the optimiser's result, the simulation on a fine grid, and the
     JSON summary."""
 
-    config: OptimizeConfig
+    config: Problem
     result: OptimisationResult
     simulation: Simulation
     summary: dict
@@ -68,7 +68,7 @@ def _reversal(values, start: float, end: float) -> float:
     return float(np.max(np.maximum.accumulate(forward) - forward))
 
 
-def _criterion_name(config: OptimizeConfig) -> str:
+def _criterion_name(config: Problem) -> str:
     """`rms_torque` (eq. 5), `torque_rate` (the comprehensive criterion) or `weighted`."""
     if any(w != 0 for name, w in config.weights.items() if name != "torque"):
         return "weighted"
@@ -88,14 +88,14 @@ def _measures(params, motion, simulation):
     return rms, jnp.sqrt(mean_square_torque_rate(params, motion)), residual
 
 
-def _simulate_and_measure(params, motion, config: OptimizeConfig, settings: SimulationSettings):
+def _simulate_and_measure(params, motion, config: Problem, settings: SimulationSettings):
     simulation = simulate(
         params, motion, frame_start=config.frame_start, n_save=config.n_save, settings=settings
     )
     return simulation, _measures(params, motion, simulation)
 
 
-def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
+def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
     """Run the simulation and the measures once on a stand-in motion of the optimum's shape
     (a linear ramp of control points, built in NumPy: no eager JAX operations to compile),
     only to get them compiled. Started in a thread while the optimiser compiles: XLA releases
@@ -106,8 +106,12 @@ def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
     jax.block_until_ready(_simulate_and_measure(params, start, config, settings))
 
 
-def run_optimize(config: OptimizeConfig) -> OptimizeRun:
+def run_optimize(config: Problem) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
+    if config.n_save < 2:
+        raise ParameterError(
+            f"n_save must be >= 2 for jboom optimize (its arrays and figures), got {config.n_save}."
+        )
     if config.mode == "cylinder":
         return _run_cylinder(config)
     params = config.parameters()
@@ -160,7 +164,7 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     return OptimizeRun(config, result, simulation, summary)
 
 
-def _constraint_summary(config: OptimizeConfig, result: OptimisationResult) -> dict:
+def _constraint_summary(config: Problem, result: OptimisationResult) -> dict:
     """The constraints, their remaining violations (degrees for angles) and whether they are
     satisfied (`optimise_motion` raises when they are not, so a written result always is)."""
     v = jax.tree.map(np.asarray, result.violation)
@@ -237,7 +241,7 @@ def _summary(
     }
 
 
-def _run_cylinder(config: OptimizeConfig) -> OptimizeRun:
+def _run_cylinder(config: Problem) -> OptimizeRun:
     """Cylinder mode (`jboom.optimise_cylinder_motion`): the arrays' `psi` is the command
     $\\psi = \\alpha - \\varphi$ of the optimum, `residual_amplitude` the frame's vibration once
     the cylinder holds $\\psi(T)$ (from the coupled simulation of the command), and the summary

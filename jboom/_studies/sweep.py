@@ -22,101 +22,114 @@ import hashlib
 import json
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import ParameterError
 from .._io.files import json_bytes, write_atomic
+from .._problems.problem import Problem
+from .._problems.schema import OPTIONS, check_keys, options_for
 from .grid import Axis, check_positive, chunk_slices, parse_values, product_points
 
-__all__ = ["SWEEPABLE", "SweepConfig", "run_sweep", "sweep_config_from_mapping"]
-
-#: Parameters that can be swept, with their unit in the user's terms and the admissible sign
-#: ("positive", "non-negative" or None).
-SWEEPABLE = {
-    "duration": ("s", "positive"),
-    "alpha_start": ("deg", None),
-    "alpha_end": ("deg", None),
-    "boom_mass": ("kg", "positive"),
-    "frame_mass": ("kg", "positive"),
-    "payload_mass": ("kg", "non-negative"),
-    "boom_length": ("m", "positive"),
-    "frame_length": ("m", "positive"),
-    "gravity": ("m/s^2", "positive"),
-    "stiffness": ("N/m", "positive"),
-    "frame_rest_angle": ("deg", None),
-    "boom_inertia": ("kg m^2", "positive"),
-    "frame_inertia": ("kg m^2", "positive"),
-    "frame_gravity_arm": ("m", "non-negative"),
-    "boom_mount": ("m", "positive"),
-    "frame_mount": ("m", "positive"),
-}
-#: Settings shared by every point of a sweep (static: one compiled program).
-FIXED_ONLY = (
-    "n_control",
-    "degree",
-    "frame_start",
-    "max_iterations",
-    "gtol",
-    "weights",
-    "rate_weight",
-    "frame_solver",
-)
-#: Settings of the runner itself, with defaults.
-RUNNER_DEFAULTS = {"chunk_size": 64, "steps_per_period": 16, "min_steps": 64, "n_save": 0}
-_DEGREES = ("alpha_start", "alpha_end", "frame_rest_angle")
+__all__ = ["SweepConfig", "run_sweep", "sweep_config_from_mapping"]
 
 
-def _positive_int(name, value, minimum=1):
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}.")
-    return value
+def _sweep_defaults() -> dict:
+    """The options whose default differs in a sweep (e.g. `n_save`: no trajectories)."""
+    return {
+        o.name: o.default_for(command="sweep")
+        for o in options_for()
+        if o.default_for(command="sweep") is not o.default
+    }
+
+
+def _swept_names() -> list[str]:
+    return [o.name for o in options_for() if o.sweep == "axis"]
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A whole sweep: the swept `axes`, the `fixed` values (the keys of `jboom optimize`, in
-    its units) and the runner's settings. Validated at construction: every point of the grid
-    is checked before anything is computed or written."""
+    """A whole sweep: the swept `axes`, the `problem` every point solves (a `Problem`, or a
+    mapping of its values; a swept option takes the axis' values) and the `runner`'s settings
+    (`chunk_size`, `steps_per_period`, `min_steps`: the schema's `runner` section, defaults
+    filled in). Validated at construction: every point of the grid is checked before anything
+    is computed or written; an option the batched solver cannot run yet (`Option.sweep ==
+    "no"`, e.g. `mode`, the constraints) is refused unless at its default."""
 
     axes: tuple[Axis, ...]
-    fixed: dict
-    chunk_size: int = 64
-    steps_per_period: int = 16
-    min_steps: int = 64
-    n_save: int = 0
+    problem: Problem | Mapping = dataclasses.field(default_factory=dict)
+    runner: Mapping = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
-        if not self.axes:
+        axes = tuple(self.axes)
+        if not axes:
             raise ParameterError(
                 "nothing to sweep: give a range (START:STOP:N[:log]) or a list (A,B,...) for "
-                f"at least one of {sorted(SWEEPABLE)}."
+                f"at least one of {_swept_names()}."
             )
-        product_points(self.axes)  # no parameter twice
-        for axis in self.axes:
-            if axis.name not in SWEEPABLE:
+        product_points(axes)  # no parameter twice
+        given = self.problem.given if isinstance(self.problem, Problem) else dict(self.problem)
+        for axis in axes:
+            check_keys({axis.name: None}, "sweep")
+            option = OPTIONS[axis.name]
+            if option.sweep != "axis":
                 raise ParameterError(
-                    f"{axis.name} cannot be swept; sweepable parameters: {sorted(SWEEPABLE)}."
+                    f"{axis.name} cannot vary between the points of a sweep yet: give it one "
+                    f"value. Options that may be swept: {_swept_names()}."
                 )
-            if axis.name in self.fixed:
+            if axis.name in given:
                 raise ParameterError(f"{axis.name} is given both as a fixed value and swept.")
-            sign = SWEEPABLE[axis.name][1]
-            if sign is not None:
-                unit = " " + SWEEPABLE[axis.name][0]
-                check_positive(axis, allow_zero=sign == "non-negative", unit=unit)
-        unknown = sorted(set(self.fixed) - set(SWEEPABLE) - set(FIXED_ONLY))
+            if option.low == 0:
+                check_positive(axis, allow_zero=not option.low_open, unit=" " + option.unit)
+        check_keys(self.runner, "sweep")
+        runner = {}
+        for option in options_for("sweep", section="runner"):
+            runner[option.name] = option.check(self.runner.get(option.name, option.default))
+        unknown = sorted(set(self.runner) - set(runner))
         if unknown:
-            raise ParameterError(
-                f"unknown sweep key(s) {unknown}; valid keys are "
-                f"{sorted([*SWEEPABLE, *FIXED_ONLY, *RUNNER_DEFAULTS])}."
-            )
-        _positive_int("chunk_size", self.chunk_size)
-        _positive_int("steps_per_period", self.steps_per_period)
-        _positive_int("min_steps", self.min_steps)
-        _positive_int("n_save", self.n_save, minimum=0)
-        self.base()
+            raise ParameterError(f"{unknown} are options of the problem, not of the runner.")
+        first = {a.name: float(a.values[0]) for a in axes}
+        try:
+            problem = Problem({**_sweep_defaults(), **given, **first})
+        except ParameterError as error:
+            raise ParameterError(f"at grid point {first}: {error}") from None
+        for option in options_for():
+            value = getattr(problem, option.name)
+            if option.sweep == "no" and value != option.default_for(problem.mode, "sweep"):
+                raise ParameterError(
+                    f"{option.name} = {value!r} cannot run in a sweep yet: the batched solver "
+                    "(jboom.solve_batch) solves unconstrained boom-mode problems. Leave "
+                    f"{option.name} out, or run jboom optimize for this case."
+                )
+        object.__setattr__(self, "axes", axes)
+        object.__setattr__(self, "problem", problem)
+        object.__setattr__(self, "runner", runner)
         self.batch()  # every point's parameters are checked here
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping) -> SweepConfig:
+        """A `SweepConfig` from `{key: value}` (the keys of `jboom sweep`: every option of the
+        schema): a value of a numeric option given as text (`"1e5:1e7:64:log"`,
+        `"0,450,900"`) or a list of numbers is an axis; anything else a fixed value."""
+        check_keys(mapping, "sweep")
+        axes, values, runner = [], {}, {}
+        for key, value in mapping.items():
+            option = OPTIONS[key]
+            numeric = option.kind in (int, float) and not isinstance(value, bool)
+            if option.section == "runner":
+                runner[key] = value
+            elif isinstance(value, list | tuple) or (numeric and isinstance(value, str)):
+                if option.sweep != "axis":
+                    raise ParameterError(
+                        f"{key} cannot vary between the points of a sweep yet: give it one "
+                        f"value, got {value!r}. Options that may be swept: {_swept_names()}."
+                    )
+                axes.append(parse_values(value, key))
+            else:
+                values[key] = value
+        return cls(tuple(axes), values, runner)
 
     # -- derived --------------------------------------------------------------------------
 
@@ -128,20 +141,15 @@ class SweepConfig:
     def n_points(self) -> int:
         return int(np.prod(self.shape))
 
-    def base(self):
-        """The fixed values as an `OptimizeConfig` (its checks and defaults)."""
-        from .._problems.config import OptimizeConfig
-
-        return OptimizeConfig.from_mapping(dict(self.fixed))
-
     def to_dict(self) -> dict:
+        """The axes, the problem's values (`fixed`, without the swept options) and the
+        runner's settings: the record of `sweep.json` and of the dataset."""
+        swept = {a.name for a in self.axes}
+        fixed = {k: v for k, v in self.problem.to_dict().items() if k not in swept}
         return {
             "axes": [a.to_dict() for a in self.axes],
-            "fixed": dict(sorted(self.fixed.items())),
-            "chunk_size": self.chunk_size,
-            "steps_per_period": self.steps_per_period,
-            "min_steps": self.min_steps,
-            "n_save": self.n_save,
+            "fixed": dict(sorted(fixed.items())),
+            **self.runner,
         }
 
     @property
@@ -149,117 +157,68 @@ class SweepConfig:
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    def point_values(self) -> dict[str, np.ndarray]:
-        """Every model value at every point (flat, C order over the axes), user units; `None`
-        for the defaults of inertias and gravity arm that are neither fixed nor swept."""
-        base = self.base().to_dict()
-        swept = product_points(self.axes)
-        n = self.n_points
-        values = {}
-        for name in SWEEPABLE:
-            if name in swept:
-                values[name] = swept[name]
-            elif base[name] is not None:
-                values[name] = np.full(n, float(base[name]))
-            else:
-                values[name] = None
-        return values
-
     def batch(self, index=None):
         """`(BoomParameters, Manoeuvre)` of the points `index` (default: all), each leaf of
         leading length `len(index)`. A `ParameterError` names the first bad point."""
-        from .._model.parameters import BoomParameters
-        from .._motion.trajectory import Manoeuvre
-
-        values = self.point_values()
+        swept = product_points(self.axes)
         if index is not None:
-            values = {k: None if v is None else v[index] for k, v in values.items()}
-        si = {
-            k: None if v is None else (np.deg2rad(v) if k in _DEGREES else v)
-            for k, v in values.items()
-        }
-        manoeuvre_keys = ("alpha_start", "alpha_end", "duration")
+            swept = {k: v[index] for k, v in swept.items()}
         try:
-            params = BoomParameters(**{k: v for k, v in si.items() if k not in manoeuvre_keys})
-            manoeuvre = Manoeuvre(*(si[k] for k in manoeuvre_keys))
+            params = self.problem.parameters(swept)
+            manoeuvre = self.problem.manoeuvre(swept)
         except ParameterError:
-            self._raise_at_first_bad_point(values)
+            self._raise_at_first_bad_point()
             raise
         from .batch import broadcast_batch
 
-        size = len(next(v for v in values.values() if v is not None))
+        size = len(next(iter(swept.values())))
         return broadcast_batch(params, size), broadcast_batch(manoeuvre, size)
 
-    def _raise_at_first_bad_point(self, values):
-        from .._problems.config import OptimizeConfig
-
-        base = self.base().to_dict()
-        names = [a.name for a in self.axes]
+    def _raise_at_first_bad_point(self):
+        swept = product_points(self.axes)
         for i in range(self.n_points):
-            point = {name: float(values[name][i]) for name in names}
+            point = {name: float(values[i]) for name, values in swept.items()}
             try:
-                OptimizeConfig.from_mapping({**base, **point})
+                self.problem.replace(**point)
             except ParameterError as error:
                 raise ParameterError(f"at grid point {point}: {error}") from None
 
     def minimise_settings(self):
-        return self.base().minimise_settings()
+        return self.problem.minimise_settings()
 
     @property
     def criterion_name(self) -> str:
         """`"rms_torque"` (eq. 5), or the weighted criterion's terms, e.g.
         `"weighted: torque=1, residual=10"` (with `rate_weight` if not 0)."""
-        base = self.base()
-        if not base.weights and base.rate_weight == 0:
+        problem = self.problem
+        if problem.trivial_criterion:
             return "rms_torque"
-        weights = {"torque": 1.0, **base.weights}
+        weights = {"torque": 1.0, **problem.weights}
         text = "weighted: " + ", ".join(f"{k}={float(w):g}" for k, w in weights.items())
-        return text + (f"; rate_weight={base.rate_weight:g} s" if base.rate_weight else "")
+        return text + (f"; rate_weight={problem.rate_weight:g} s" if problem.rate_weight else "")
 
     def criterion(self, steps_per_period: int = 20):
         """The criterion of every point: `RMSTorque()` without `weights` and `rate_weight`,
-        else the `WeightedCriterion` of `jboom optimize` whose simulated terms use equal
-        steps, `steps_per_period` per frame period, sized for the stiffest point and the
-        longest duration of the grid (`jboom.fixed_steps_for`): one static setting, so one
+        else the problem's `WeightedCriterion` (as `jboom optimize`'s) whose simulated terms
+        use equal steps, `steps_per_period` per frame period, sized for the stiffest point and
+        the longest duration of the grid (`jboom.fixed_steps_for`): one static setting, so one
         compiled program for every chunk."""
-        from .._criteria.criteria import RMSTorque, WeightedCriterion
-        from .._simulation.frame import equal_step_settings, fixed_steps_for
+        from .._criteria.criteria import RMSTorque
 
-        base = self.base()
-        if self.criterion_name == "rms_torque":
+        if self.problem.trivial_criterion:
             return RMSTorque()
         params, manoeuvre = self.batch()
-        steps = fixed_steps_for(params, np.asarray(manoeuvre.duration), steps_per_period)
-        return WeightedCriterion(
-            {"torque": 1.0, **base.weights},
-            base.rate_weight,
-            frame_start=base.frame_start,
-            simulation=equal_step_settings(
-                params, np.asarray(manoeuvre.duration), steps, base.frame_solver
-            ),
-        )
+        return self.problem.criterion(params, np.asarray(manoeuvre.duration), steps_per_period)
 
     def space(self):
-        return self.base().space()
+        return self.problem.space()
 
 
-def sweep_config_from_mapping(mapping: dict) -> SweepConfig:
-    """A `SweepConfig` from `{key: value}`: a swept parameter's value is a range or list
-    (text like `"1e5:1e7:64:log"` or `"0,450,900"`, or a list of numbers); a number is a fixed
-    value. Runner keys: `chunk_size`, `steps_per_period`, `min_steps`, `n_save`."""
-    axes, fixed, runner = [], {}, dict(RUNNER_DEFAULTS)
-    for key, value in mapping.items():
-        if value is None:
-            continue
-        if key in RUNNER_DEFAULTS:
-            runner[key] = value
-        elif key in SWEEPABLE and (isinstance(value, list | tuple) or isinstance(value, str)):
-            axes.append(parse_values(value, key))
-        elif key in SWEEPABLE and isinstance(value, int | float) and not isinstance(value, bool):
-            fixed[key] = float(value)
-        else:
-            fixed[key] = value
-    return SweepConfig(axes=tuple(axes), fixed=fixed, **runner)
+def sweep_config_from_mapping(mapping: Mapping) -> SweepConfig:
+    """`SweepConfig.from_mapping`: a swept option's value is a range or list (text like
+    `"1e5:1e7:64:log"` or `"0,450,900"`, or a list of numbers); a number is a fixed value.
+    Runner keys: `chunk_size`, `steps_per_period`, `min_steps`."""
+    return SweepConfig.from_mapping(mapping)
 
 
 # -- files ----------------------------------------------------------------------------------
@@ -340,22 +299,25 @@ def run_sweep(
     resumed = prepare_folder(out, config)
     criterion = config.criterion() if criterion is None else criterion
     params, manoeuvre = config.batch()
+    runner = config.runner
     steps = np.asarray(
         frame_steps(
             params,
             manoeuvre.duration,
-            FrameSettings(steps_per_period=config.steps_per_period, min_steps=config.min_steps),
+            FrameSettings(
+                steps_per_period=runner["steps_per_period"], min_steps=runner["min_steps"]
+            ),
         )
     )
     frame = FrameSettings(
-        steps_per_period=config.steps_per_period,
-        min_steps=config.min_steps,
+        steps_per_period=runner["steps_per_period"],
+        min_steps=runner["min_steps"],
         max_steps=int(steps.max()),
-        frame_start=config.base().frame_start,
-        n_save=config.n_save,
+        frame_start=config.problem.frame_start,
+        n_save=config.problem.n_save,
     )
     order = np.argsort(-steps, kind="stable")
-    chunks = chunk_slices(order, config.chunk_size)
+    chunks = chunk_slices(order, runner["chunk_size"])
     if not resumed:
         record = {"config": config.to_dict(), "config_hash": config.hash}
         record.update(points=config.n_points, chunks=len(chunks))
@@ -381,7 +343,7 @@ def run_sweep(
             path = _chunk_path(out, j)
             if path.exists():
                 continue
-            padded = np.concatenate([index, np.full(config.chunk_size - index.size, index[-1])])
+            padded = np.concatenate([index, np.full(runner["chunk_size"] - index.size, index[-1])])
             t0 = time.perf_counter()
             result = solve_batch(
                 *_take_points((params, manoeuvre), padded),

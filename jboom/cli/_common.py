@@ -1,5 +1,6 @@
-"""What every `jboom` command shares: JAX's configuration for the command line, the
-`--weight TERM=W` parser, and the error exit."""
+"""What every `jboom` command shares: its options generated from the schema
+(`schema_options`) and their values merged with a `--config` file (`command_values`), JAX's
+configuration for the command line, the `--weight TERM=W` parser, and the error exit."""
 
 from __future__ import annotations
 
@@ -8,6 +9,11 @@ import sys
 from pathlib import Path
 
 import click
+
+from .._problems.schema import OPTIONS, Option, load_config_file, merge_values, options_for
+
+#: How `jboom sweep` reads a value of an option that may be swept.
+AXIS_HELP = "A value, or an axis START:STOP:N[:log] or A,B,..."
 
 
 def quick_compile_flags() -> list[str]:
@@ -79,3 +85,78 @@ def parse_weights(values) -> dict:
 def fail(error: Exception) -> None:
     click.echo(f"Error: {error}", err=True)
     sys.exit(1)
+
+
+def _help(option: Option, command: str) -> str:
+    """The help text: the schema's, the unit and range, and the default (shown here: the
+    click default is `None`, so that an option not given leaves a file's key alone)."""
+    detail = [part for part in (option.unit, option.range_text()) if part and part != "any"]
+    if option.kind in (bool, dict) or option.choices:
+        detail = [option.unit] if option.unit else []
+    text = option.help + (f" ({'; '.join(detail)})" if detail else "") + "."
+    if command == "sweep" and option.sweep == "axis":
+        text += f" {AXIS_HELP}"
+    if command == "sweep" and option.sweep == "no":
+        text += " jboom sweep: the default only (the batched solver does not run it yet)."
+    default = option.default_text(command=command)
+    if command == "optimize" and option.default_for("cylinder") is not option.default:
+        default += f"; cylinder mode: {option.default_text('cylinder')}"
+    return f"{text}  [default: {default}]" if default else text
+
+
+def _click_option(option: Option, command: str):
+    help_text = _help(option, command)
+    if option.kind is bool:
+        flag = option.flag[2:]
+        return click.option(f"--{flag}/--no-{flag}", option.name, default=None, help=help_text)
+    if option.kind is dict:
+        return click.option(
+            option.flag,
+            option.name,
+            multiple=True,
+            metavar="TERM=W",
+            callback=lambda ctx, param, value: parse_weights(value),
+            help=help_text,
+        )
+    if option.choices:
+        kind = click.Choice(option.choices)
+    elif command == "sweep" and option.sweep == "axis":
+        kind = str
+    else:
+        kind = option.kind
+    return click.option(option.flag, option.name, type=kind, default=None, help=help_text)
+
+
+def schema_options(command: str):
+    """A decorator adding the click options of every schema entry that `command` takes."""
+
+    def decorate(function):
+        for option in reversed(options_for(command)):
+            function = _click_option(option, command)(function)
+        return function
+
+    return decorate
+
+
+def _number_or_text(text: str):
+    """A plain number is a fixed value; anything else (a range, a list) stays text (an axis)."""
+    if ":" not in text and "," not in text:
+        try:
+            return float(text)
+        except ValueError:
+            pass
+    return text
+
+
+def command_values(config_file: Path | None, options: dict, command: str) -> dict:
+    """The values of a command: the `--config` file's keys, overridden by the options given
+    on the command line key by key (`weights` term by term: `merge_values`)."""
+    given = {}
+    for name, value in options.items():
+        if value is None or (name == "weights" and not value):
+            continue  # not given
+        if command == "sweep" and isinstance(value, str) and OPTIONS[name].sweep == "axis":
+            value = _number_or_text(value)
+        given[name] = value
+    values = load_config_file(config_file) if config_file else {}
+    return merge_values(values, given)

@@ -2,7 +2,8 @@
 
 `jboom sweep --stiffness 1e5:1e7:64:log [--payload-mass 0,450,900] --out DIR` optimises and
 simulates every point of the cartesian product of the given ranges and lists, in chunks, and
-resumes an interrupted run in the same folder. `jboom plot DIR` draws the criteria against the
+resumes an interrupted run in the same folder. Its options are `jboom optimize`'s (the
+schema's), plus the runner's. `jboom plot DIR` draws the criteria against the
 swept parameters.
 """
 
@@ -14,81 +15,18 @@ from pathlib import Path
 import click
 
 from .._errors import JboomError
-from .._problems.config import FRAME_SOLVERS
-from ._common import configure_jax, fail, parse_weights
-
-#: Options of `jboom sweep` that are fixed for the whole sweep (not sweepable).
-_FIXED_OPTIONS = (
-    ("n_control", int, "Number of B-spline control points."),
-    ("degree", int, "B-spline degree."),
-    ("max_iterations", int, "Optimiser iteration cap."),
-    ("gtol", float, "Convergence tolerance on the Newton decrement."),
-)
-_RUNNER_OPTIONS = (
-    ("chunk_size", int, "Points per chunk (one batched call, one file) [default: 64]."),
-    ("steps_per_period", int, "Equal frame steps per natural period [default: 16]."),
-    ("min_steps", int, "Minimum frame steps per motion [default: 64]."),
-    ("n_save", int, "Save alpha, phi, M at this many times per point (0: none) [default: 0]."),
-)
-
-
-def _sweep_options(function):
-    from .._studies.sweep import SWEEPABLE
-
-    for name, kind, help_text in reversed(_RUNNER_OPTIONS + _FIXED_OPTIONS):
-        function = click.option("--" + name.replace("_", "-"), name, type=kind, help=help_text)(
-            function
-        )
-    for name in reversed(list(SWEEPABLE)):
-        unit = SWEEPABLE[name][0]
-        function = click.option(
-            "--" + name.replace("_", "-"),
-            name,
-            type=str,
-            help=f"{name.replace('_', ' ')} ({unit}): a value, START:STOP:N[:log] or A,B,...",
-        )(function)
-    return function
-
-
-def _value(name: str, text: str):
-    """A plain number is a fixed value; anything else (range, list) is parsed as an axis."""
-    from .._studies.sweep import SWEEPABLE
-
-    if name in SWEEPABLE and ":" not in text and "," not in text:
-        try:
-            return float(text)
-        except ValueError:
-            pass
-    return text
+from ._common import command_values, configure_jax, fail, schema_options
 
 
 @click.command()
-@_sweep_options
-@click.option(
-    "--frame-start",
-    type=click.Choice(["zero", "equilibrium"]),
-    help="Frame start: phi(0) = phi0 (the paper) or static equilibrium [default: zero].",
-)
-@click.option(
-    "--weight",
-    "weights",
-    multiple=True,
-    metavar="TERM=W",
-    help="Weight of a criterion term (repeatable), as for `jboom optimize`: torque (default "
-    "1), torque_rate, deflection, residual, peak_rod_force, rms_rod_force.",
-)
-@click.option("--rate-weight", type=float, help="delta (s) in the torque term [default: 0].")
-@click.option(
-    "--frame-solver",
-    type=click.Choice(FRAME_SOLVERS),
-    help="The criterion's frame simulation, as for `jboom optimize`: equal Dopri8 steps, or "
-    "the end state by variation of constants (--weight residual alone) [default: dopri8].",
-)
+@schema_options("sweep")
 @click.option(
     "--config",
     "config_file",
     type=click.Path(dir_okay=False, path_type=Path),
-    help="JSON or TOML file of sweep keys (command-line options override it).",
+    help="JSON or TOML file of option keys (docs/problem.md; a text or list value of a "
+    "swept option is an axis); command-line options override it key by key, --weight term "
+    "by term.",
 )
 @click.option(
     "--out",
@@ -99,26 +37,17 @@ def _value(name: str, text: str):
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
-def sweep(config_file, out, as_json, no_progress, weights, **options):
+def sweep(config_file, out, as_json, no_progress, **options):
     """Optimise and simulate every point of a parameter grid (batched, chunked, resumable).
 
     Example: jboom sweep --stiffness 1e5:1e7:64:log --duration 1,3 --out results/stiffness
     """
     try:
-        from .._problems.config import load_config_file
-
-        values = load_config_file(config_file) if config_file else {}
-        if weights:
-            given = values.get("weights", {})  # a bad type is reported by the config's check
-            given = {**given, **parse_weights(weights)} if isinstance(given, dict) else given
-            values["weights"] = given
-        for name, value in options.items():
-            if value is not None:
-                values[name] = _value(name, value) if isinstance(value, str) else value
+        values = command_values(config_file, options, "sweep")
         configure_jax()
-        from .._studies.sweep import run_sweep, sweep_config_from_mapping
+        from .._studies.sweep import SweepConfig, run_sweep
 
-        config = sweep_config_from_mapping(values)
+        config = SweepConfig.from_mapping(values)
         summary = run_sweep(config, out, progress=not no_progress)
     except (JboomError, OSError) as error:
         fail(error)

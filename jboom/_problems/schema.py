@@ -1,0 +1,570 @@
+"""The schema of an optimisation problem: one declarative table, `OPTIONS`, of every option of
+`jboom optimize` and `jboom sweep`, with its type, unit, default, valid range or choices, help
+text and section.
+
+Everything that reads user input comes from this table: the command-line options of both
+commands (`jboom.cli`), the keys of a JSON/TOML configuration file, their checks
+(`Option.check`, `check_keys`), the merge of a file with the command line (`merge_values`),
+the units of a sweep's dataset, and the table in `docs/problem.md`. Values are in the user's
+units: angles in degrees, everything else SI; `Option.to_si` converts.
+
+Each entry also says how a sweep treats it (`Option.sweep`): `"axis"` (a numeric value that
+may differ between the lanes of one batched solve: a value or a range/list), `"fixed"` (one
+value shared by every point), or `"no"` (the batched solver does not run it yet: only its
+default is accepted).
+
+Pure Python: nothing here imports JAX, so the command line parses and checks its options
+before JAX is configured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .._errors import ParameterError
+
+__all__ = [
+    "COMMANDS",
+    "CONSTRAINT_METHODS",
+    "END_CONDITIONS",
+    "FRAME_SOLVERS",
+    "FRAME_STARTS",
+    "MODES",
+    "OPTIONS",
+    "SECTIONS",
+    "TERM_NAMES",
+    "Option",
+    "check_keys",
+    "load_config_file",
+    "merge_values",
+    "options_for",
+]
+
+#: The commands whose options come from the schema.
+COMMANDS = ("optimize", "sweep")
+
+#: Sections of the schema, in the order of the help texts and the docs: key -> title.
+SECTIONS = {
+    "model": "Model parameters (paper eqs. 1-4)",
+    "manoeuvre": "Manoeuvre",
+    "spline": "Spline space",
+    "ends": "Ends",
+    "criterion": "Criterion",
+    "mode": "Mode",
+    "constraints": "Constraints (boom mode)",
+    "frame_start": "Frame start",
+    "numerics": "Numerical settings",
+    "runner": "Sweep runner (jboom sweep only)",
+}
+
+#: What the trajectory commands: the boom angle (the paper) or the cylinder's relative angle.
+MODES = ("boom", "cylinder")
+#: `SplineSpace.ends` (the keys of `jboom.END_CONDITIONS`).
+END_CONDITIONS = ("rest", "smooth")
+#: The frame's start (`jboom.FRAME_STARTS`).
+FRAME_STARTS = ("zero", "equilibrium")
+#: `frame_solver`'s choices (`SimulationSettings.solver` for the criterion's simulation).
+FRAME_SOLVERS = ("dopri8", "duhamel")
+#: `MotionConstraints.method`'s choices.
+CONSTRAINT_METHODS = ("auto", "augmented_lagrangian", "sqp")
+#: Terms of the weighted criterion (the keys of `jboom.TERMS`).
+TERM_NAMES = ("torque", "torque_rate", "deflection", "residual", "peak_rod_force", "rms_rod_force")
+
+_UNSET = object()
+
+
+@dataclasses.dataclass(frozen=True)
+class Option:
+    """One option: its `name` (the config key; the command-line flag is `--name-with-dashes`),
+    Python `kind` (`float`, `int`, `bool`, `str` with `choices`, or `dict` for the criterion's
+    weights), `default`, `section` (a key of `SECTIONS`) and `help` text.
+
+    - `unit`: the user's unit (`"deg"` for angles, else SI; `""` for none); `degrees` marks
+      the values that `to_si` converts from degrees to radians.
+    - `low`, `low_open`: the valid range, `>= low` (or `> low` if `low_open`); `None`: any
+      finite number. `noun` words the range in messages (e.g. "a positive bound in deg/s").
+    - `optional`: `None` is a valid value, meaning `none` (a derived default, or no bound).
+    - `cylinder_default`: the default in cylinder mode, if it differs; `sweep_default`: the
+      default in a sweep, if it differs.
+    - `sweep`: `"axis"`, `"fixed"` or `"no"` (see the module's docstring).
+    - `commands`: the commands that take it.
+    """
+
+    name: str
+    kind: type
+    default: Any
+    section: str
+    help: str
+    unit: str = ""
+    degrees: bool = False
+    low: float | None = None
+    low_open: bool = False
+    noun: str = "number"
+    choices: tuple[str, ...] = ()
+    optional: bool = False
+    none: str = ""
+    cylinder_default: Any = _UNSET
+    sweep_default: Any = _UNSET
+    sweep: str = "fixed"
+    commands: tuple[str, ...] = COMMANDS
+
+    @property
+    def flag(self) -> str:
+        """The command-line flag, `--name-with-dashes` (`--weight TERM=W` for the weights)."""
+        return "--weight" if self.kind is dict else "--" + self.name.replace("_", "-")
+
+    def default_for(self, mode: str = "boom", command: str = "optimize"):
+        """The default in `mode` for `command`."""
+        if command == "sweep" and self.sweep_default is not _UNSET:
+            return self.sweep_default
+        if mode == "cylinder" and self.cylinder_default is not _UNSET:
+            return self.cylinder_default
+        return self.default
+
+    def range_text(self) -> str:
+        """The valid values in words, e.g. `"> 0"`, `">= 1"`, `"rest, smooth"`, `"any"`."""
+        if self.choices:
+            return ", ".join(self.choices)
+        if self.kind is bool:
+            return "true, false"
+        if self.kind is dict:
+            return "TERM = W >= 0; TERM: " + ", ".join(TERM_NAMES)
+        if self.low is None:
+            return "any"
+        return f"{'>' if self.low_open else '>='} {self.low:g}"
+
+    def default_text(self, mode: str = "boom", command: str = "optimize") -> str:
+        """The default as the help texts and the docs show it."""
+        value = self.default_for(mode, command)
+        if value is None:
+            return self.none
+        if self.kind is dict:
+            return "torque = 1"
+        if self.kind is bool:
+            return str(value).lower()
+        if self.kind is float:
+            return f"{value:g}"
+        return str(value)
+
+    def check(self, value):
+        """`value` checked against the option's type and range (a number of a `float`
+        option as a `float`); raises `ParameterError` naming the key, the value, the valid
+        range and its unit."""
+        if value is None and self.optional:
+            return None
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(f"{self.name} must be true or false, got {value!r}.")
+            return value
+        if self.choices:
+            if value not in self.choices:
+                raise ParameterError(
+                    f"{self.name} must be one of {self.choices}, got {value!r}.{self._hint(value)}"
+                )
+            return value
+        if self.kind is dict:
+            return _check_weights(self.name, value)
+        if self.kind is int:
+            if isinstance(value, bool) or not isinstance(value, int) or value < self.low:
+                raise ParameterError(
+                    f"{self.name} must be an integer >= {self.low:g}, got {value!r}."
+                )
+            return value
+        unit = f" in {self.unit}" if self.unit else ""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(
+                f"{self.name} must be a number{unit}, got {value!r} ({type(value).__name__})."
+            )
+        if not math.isfinite(value):
+            raise ParameterError(f"{self.name} must be finite, got {value!r}.")
+        if self.low is not None and not (value > self.low if self.low_open else value >= self.low):
+            if self.low == 0:
+                what = f"a {'positive' if self.low_open else 'non-negative'} {self.noun}"
+            else:
+                what = f"a {self.noun} {self.range_text()}"
+            fix = f"; leave it out for {self.none}" if self.optional and self.none else ""
+            raise ParameterError(
+                f"{self.name} must be {what}{unit} ({self.range_text()}), got {value!r}{fix}."
+            )
+        return float(value)
+
+    def _hint(self, value) -> str:
+        close = difflib.get_close_matches(str(value), self.choices, n=1)
+        return f" Did you mean {close[0]!r}?" if close else ""
+
+    def to_si(self, value):
+        """`value` (a number, an array or `None`) in SI units: degrees to radians."""
+        if value is None or not self.degrees:
+            return value
+        return value * (math.pi / 180.0)
+
+
+def _check_weights(name: str, value) -> dict:
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{name} must be a mapping of term to weight, got {value!r}.")
+    weights = {}
+    for term, weight in value.items():
+        if term not in TERM_NAMES:
+            close = difflib.get_close_matches(str(term), TERM_NAMES, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ParameterError(
+                f"unknown criterion term {term!r} in {name}; valid terms are "
+                f"{list(TERM_NAMES)}.{hint}"
+            )
+        if isinstance(weight, bool) or not isinstance(weight, int | float):
+            raise ParameterError(f"the weight of {term!r} must be a number, got {weight!r}.")
+        if not (math.isfinite(weight) and weight >= 0):
+            raise ParameterError(
+                f"the weight of {term!r} must be a finite number >= 0, got {weight!r}."
+            )
+        weights[term] = float(weight)
+    return weights
+
+
+def _model(name, help, unit, low=0.0, low_open=True, **more):
+    return Option(
+        name, float, more.pop("default"), "model", help, unit, low=low, low_open=low_open,
+        sweep="axis", **more,
+    )  # fmt: skip
+
+
+#: Every option, in the order of the help texts: name -> `Option`.
+OPTIONS: dict[str, Option] = {
+    option.name: option
+    for option in (
+        _model("boom_mass", "Boom mass m1", "kg", default=300.0),
+        _model("frame_mass", "Frame mass m2", "kg", default=100.0),
+        _model("payload_mass", "Payload m at the boom tip", "kg", low_open=False, default=900.0),
+        _model("boom_length", "Boom length l1", "m", default=4.0),
+        _model("frame_length", "Frame length l2", "m", default=2.0),
+        _model("gravity", "Gravity g", "m/s^2", default=9.81),
+        _model("stiffness", "Base stiffness c", "N/m", default=5e5),
+        _model(
+            "frame_rest_angle", "Frame rest angle phi0", "deg", low=None, degrees=True, default=0.0
+        ),
+        _model(
+            "boom_inertia",
+            "Boom inertia J1 about the hinge",
+            "kg m^2",
+            default=None,
+            optional=True,
+            none="m1 l1^2/3",
+        ),  # fmt: skip
+        _model(
+            "frame_inertia",
+            "Frame inertia J2 about the hinge",
+            "kg m^2",
+            default=None,
+            optional=True,
+            none="m2 l2^2/3",
+        ),  # fmt: skip
+        _model(
+            "frame_gravity_arm",
+            "Arm of the frame's weight in (2b)",
+            "m",
+            low_open=False,
+            default=None,
+            optional=True,
+            none="l2",
+        ),  # fmt: skip
+        _model("boom_mount", "Cylinder mount on the boom a1", "m", default=0.5),
+        _model("frame_mount", "Cylinder mount on the frame a2", "m", default=1.0),
+        Option(
+            "duration",
+            float,
+            1.0,
+            "manoeuvre",
+            "Duration T of the motion",
+            "s",
+            low=0.0,
+            low_open=True,
+            sweep="axis",
+        ),  # fmt: skip
+        Option(
+            "alpha_start",
+            float,
+            45.0,
+            "manoeuvre",
+            "Start boom angle alpha0",
+            "deg",
+            degrees=True,
+            sweep="axis",
+        ),  # fmt: skip
+        Option(
+            "alpha_end",
+            float,
+            85.0,
+            "manoeuvre",
+            "End boom angle alphaT",
+            "deg",
+            degrees=True,
+            sweep="axis",
+        ),  # fmt: skip
+        Option(
+            "n_control",
+            int,
+            20,
+            "spline",
+            "Number of B-spline control points (the minimum follows degree and ends)",
+            low=2,
+            optional=True,
+            cylinder_default=None,
+            none="resolves the frame's period (jboom.optimise_cylinder_motion)",
+        ),  # fmt: skip
+        Option(
+            "degree",
+            int,
+            5,
+            "spline",
+            "B-spline degree (>= 4 keeps the torque rate continuous)",
+            low=3,
+        ),  # fmt: skip
+        Option(
+            "ends",
+            str,
+            "rest",
+            "ends",
+            "End conditions: rest (alpha = alpha0/alphaT, "
+            "alpha' = 0) or smooth (also alpha'' = 0: no torque jump)",
+            choices=END_CONDITIONS,
+        ),  # fmt: skip
+        Option(
+            "monotone",
+            bool,
+            False,
+            "ends",
+            "No reverse motion: monotone spline control "
+            "points, so alpha never passes its ends (docs/monotone.md)",
+        ),  # fmt: skip
+        Option(
+            "weights",
+            dict,
+            {},
+            "criterion",
+            "Weight of a criterion term (repeatable; a "
+            "--config file's weights merge term by term): torque (1 unless given), "
+            "torque_rate, deflection, residual, peak_rod_force, rms_rod_force; each term is "
+            "normalised (docs/criteria.md)",
+        ),  # fmt: skip
+        Option(
+            "rate_weight",
+            float,
+            0.0,
+            "criterion",
+            "delta of the torque-rate criterion sqrt(mean(M^2 + delta^2 M'^2))",
+            "s",
+            low=0.0,
+        ),  # fmt: skip
+        Option(
+            "mode",
+            str,
+            "boom",
+            "mode",
+            "What the trajectory commands: the boom angle "
+            "alpha(t) (the paper) or the cylinder's relative angle psi(t) (a rest-to-rest move "
+            "ending with the frame at rest in equilibrium; the frame starts in equilibrium; "
+            "docs/cylinder-mode.md)",
+            choices=MODES,
+            sweep="no",
+        ),  # fmt: skip
+        Option(
+            "zero_residual",
+            bool,
+            False,
+            "constraints",
+            "End the move with the frame at rest "
+            "in its equilibrium (no residual vibration), exactly up to a reported violation "
+            "(docs/constraints.md)",
+            sweep="no",
+        ),  # fmt: skip
+        Option(
+            "max_speed",
+            float,
+            None,
+            "constraints",
+            "Bound on the boom's speed |alpha'|",
+            "deg/s",
+            degrees=True,
+            low=0.0,
+            low_open=True,
+            noun="bound",
+            optional=True,
+            none="no bound",
+            sweep="no",
+        ),  # fmt: skip
+        Option(
+            "max_torque",
+            float,
+            None,
+            "constraints",
+            "Bound on the drive torque |M|",
+            "N m",
+            low=0.0,
+            low_open=True,
+            noun="bound",
+            optional=True,
+            none="no bound",
+            sweep="no",
+        ),  # fmt: skip
+        Option(
+            "max_rod_force",
+            float,
+            None,
+            "constraints",
+            "Bound on the cylinder's rod force |F1|",
+            "N",
+            low=0.0,
+            low_open=True,
+            noun="bound",
+            optional=True,
+            none="no bound",
+            sweep="no",
+        ),  # fmt: skip
+        Option(
+            "constraint_method",
+            str,
+            "auto",
+            "constraints",
+            "How constraints are solved: "
+            "auto (SQP for zero_residual alone with a simulation-free criterion, else the "
+            "augmented Lagrangian), augmented_lagrangian or sqp",
+            choices=CONSTRAINT_METHODS,
+            sweep="no",
+        ),  # fmt: skip
+        Option(
+            "frame_start",
+            str,
+            "zero",
+            "frame_start",
+            "Frame start: phi(0) = phi0 (the paper) or static equilibrium under the load",
+            choices=FRAME_STARTS,
+            cylinder_default="equilibrium",
+        ),  # fmt: skip
+        Option(
+            "frame_solver",
+            str,
+            "dopri8",
+            "numerics",
+            "The criterion's frame simulation: "
+            "equal Dopri8 steps (diffrax), or the end state by variation of constants "
+            "(duhamel: boom mode, residual as the only simulated term; docs/criteria.md)",
+            choices=FRAME_SOLVERS,
+        ),  # fmt: skip
+        Option("max_iterations", int, 200, "numerics", "Optimiser iteration cap", low=1),
+        Option(
+            "gtol",
+            float,
+            None,
+            "numerics",
+            "Convergence tolerance on the Newton decrement",
+            low=0.0,
+            low_open=True,
+            optional=True,
+            none="1e-8; 1e-6 with simulated terms",
+        ),  # fmt: skip
+        Option(
+            "n_save",
+            int,
+            1001,
+            "numerics",
+            "Saved time points of the trajectories (0: none; jboom optimize needs >= 2)",
+            low=0,
+            sweep_default=0,
+        ),  # fmt: skip
+        Option(
+            "chunk_size",
+            int,
+            64,
+            "runner",
+            "Points per chunk (one batched call, one file)",
+            low=1,
+            commands=("sweep",),
+        ),  # fmt: skip
+        Option(
+            "steps_per_period",
+            int,
+            16,
+            "runner",
+            "Equal frame steps per natural period",
+            low=1,
+            commands=("sweep",),
+        ),  # fmt: skip
+        Option(
+            "min_steps",
+            int,
+            64,
+            "runner",
+            "Minimum frame steps per motion",
+            low=1,
+            commands=("sweep",),
+        ),  # fmt: skip
+    )
+}
+
+
+def options_for(command: str | None = None, *, section: str | None = None) -> list[Option]:
+    """The options that `command` takes (`None`: the problem's, every command's), optionally
+    of one `section`, in the schema's order."""
+    return [
+        o
+        for o in OPTIONS.values()
+        if (command in o.commands if command else o.section != "runner")
+        and (section is None or o.section == section)
+    ]
+
+
+def check_keys(mapping: Mapping, command: str | None = None) -> None:
+    """Raise `ParameterError` for the first key of `mapping` that `command` does not take
+    (`None`: a problem's keys), with the closest valid keys (`difflib.get_close_matches`)."""
+    valid = [o.name for o in options_for(command)]
+    for key in mapping:
+        if key in valid:
+            continue
+        if key in OPTIONS:
+            raise ParameterError(
+                f"{key!r} is a setting of the sweep runner (jboom sweep), not of a problem."
+            )
+        close = difflib.get_close_matches(str(key), valid, n=3)
+        hint = f" Did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        raise ParameterError(
+            f"unknown configuration key {key!r}.{hint} Valid keys: {', '.join(valid)}."
+        )
+
+
+def merge_values(file_values: Mapping, command_line: Mapping) -> dict:
+    """A configuration file's values overridden by the command line's, key by key; the
+    criterion's `weights` merge term by term (a term on the command line overrides the
+    file's weight of that term, the file's other terms stay)."""
+    merged = dict(file_values)
+    for key, value in command_line.items():
+        old = merged.get(key)
+        if key == "weights" and isinstance(old, Mapping) and isinstance(value, Mapping):
+            value = {**old, **value}
+        merged[key] = value
+    return merged
+
+
+def load_config_file(path: str | Path) -> dict:
+    """Read a JSON or TOML configuration file into a mapping (checked by its consumer)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ParameterError(f"cannot read configuration file {path}: {error}") from error
+    try:
+        if path.suffix.lower() == ".toml":
+            data = tomllib.loads(text)
+        else:
+            data = json.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ParameterError(f"malformed configuration file {path}: {error}") from error
+    if not isinstance(data, dict):
+        raise ParameterError(f"configuration file {path} must hold a mapping of keys to values.")
+    return data

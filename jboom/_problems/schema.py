@@ -45,6 +45,7 @@ __all__ = [
     "load_config_file",
     "merge_values",
     "options_for",
+    "options_table",
 ]
 
 #: The commands whose options come from the schema.
@@ -153,6 +154,16 @@ class Option:
             return f"{value:g}"
         return str(value)
 
+    def default_note(self, command: str | None = None) -> str:
+        """The default of `command` in words, with the cylinder mode's where it differs (not
+        in a sweep); `None` (the docs): also the sweep's where it differs."""
+        text = self.default_text(command=command or "optimize")
+        if command != "sweep" and self.default_for("cylinder") is not self.default:
+            text += f"; cylinder mode: {self.default_text('cylinder')}"
+        if command is None and self.default_for(command="sweep") is not self.default:
+            text += f"; jboom sweep: {self.default_text(command='sweep')}"
+        return text
+
     def check(self, value):
         """`value` checked against the option's type and range (a number of a `float`
         option as a `float`); raises `ParameterError` naming the key, the value, the valid
@@ -230,9 +241,17 @@ def _check_weights(name: str, value) -> dict:
 
 def _model(name, help, unit, low=0.0, low_open=True, **more):
     return Option(
-        name, float, more.pop("default"), "model", help, unit, low=low, low_open=low_open,
-        sweep="axis", **more,
-    )  # fmt: skip
+        name,
+        float,
+        more.pop("default"),
+        "model",
+        help,
+        unit,
+        low=low,
+        low_open=low_open,
+        sweep="axis",
+        **more,
+    )
 
 
 #: Every option, in the order of the help texts: name -> `Option`.
@@ -256,7 +275,7 @@ OPTIONS: dict[str, Option] = {
             default=None,
             optional=True,
             none="m1 l1^2/3",
-        ),  # fmt: skip
+        ),
         _model(
             "frame_inertia",
             "Frame inertia J2 about the hinge",
@@ -264,7 +283,7 @@ OPTIONS: dict[str, Option] = {
             default=None,
             optional=True,
             none="m2 l2^2/3",
-        ),  # fmt: skip
+        ),
         _model(
             "frame_gravity_arm",
             "Arm of the frame's weight in (2b)",
@@ -273,7 +292,7 @@ OPTIONS: dict[str, Option] = {
             default=None,
             optional=True,
             none="l2",
-        ),  # fmt: skip
+        ),
         _model("boom_mount", "Cylinder mount on the boom a1", "m", default=0.5),
         _model("frame_mount", "Cylinder mount on the frame a2", "m", default=1.0),
         Option(
@@ -286,7 +305,7 @@ OPTIONS: dict[str, Option] = {
             low=0.0,
             low_open=True,
             sweep="axis",
-        ),  # fmt: skip
+        ),
         Option(
             "alpha_start",
             float,
@@ -296,7 +315,7 @@ OPTIONS: dict[str, Option] = {
             "deg",
             degrees=True,
             sweep="axis",
-        ),  # fmt: skip
+        ),
         Option(
             "alpha_end",
             float,
@@ -306,26 +325,26 @@ OPTIONS: dict[str, Option] = {
             "deg",
             degrees=True,
             sweep="axis",
-        ),  # fmt: skip
+        ),
         Option(
             "n_control",
             int,
             20,
             "spline",
-            "Number of B-spline control points (the minimum follows degree and ends)",
+            "Number of B-spline control points; the minimum follows degree and ends",
             low=2,
             optional=True,
             cylinder_default=None,
             none="resolves the frame's period (jboom.optimise_cylinder_motion)",
-        ),  # fmt: skip
+        ),
         Option(
             "degree",
             int,
             5,
             "spline",
-            "B-spline degree (>= 4 keeps the torque rate continuous)",
+            "B-spline degree; >= 4 keeps the torque rate continuous",
             low=3,
-        ),  # fmt: skip
+        ),
         Option(
             "ends",
             str,
@@ -334,7 +353,7 @@ OPTIONS: dict[str, Option] = {
             "End conditions: rest (alpha = alpha0/alphaT, "
             "alpha' = 0) or smooth (also alpha'' = 0: no torque jump)",
             choices=END_CONDITIONS,
-        ),  # fmt: skip
+        ),
         Option(
             "monotone",
             bool,
@@ -342,7 +361,7 @@ OPTIONS: dict[str, Option] = {
             "ends",
             "No reverse motion: monotone spline control "
             "points, so alpha never passes its ends (docs/monotone.md)",
-        ),  # fmt: skip
+        ),
         Option(
             "weights",
             dict,
@@ -352,7 +371,7 @@ OPTIONS: dict[str, Option] = {
             "--config file's weights merge term by term): torque (1 unless given), "
             "torque_rate, deflection, residual, peak_rod_force, rms_rod_force; each term is "
             "normalised (docs/criteria.md)",
-        ),  # fmt: skip
+        ),
         Option(
             "rate_weight",
             float,
@@ -361,7 +380,7 @@ OPTIONS: dict[str, Option] = {
             "delta of the torque-rate criterion sqrt(mean(M^2 + delta^2 M'^2))",
             "s",
             low=0.0,
-        ),  # fmt: skip
+        ),
         Option(
             "mode",
             str,
@@ -373,7 +392,7 @@ OPTIONS: dict[str, Option] = {
             "docs/cylinder-mode.md)",
             choices=MODES,
             sweep="no",
-        ),  # fmt: skip
+        ),
         Option(
             "zero_residual",
             bool,
@@ -383,7 +402,7 @@ OPTIONS: dict[str, Option] = {
             "in its equilibrium (no residual vibration), exactly up to a reported violation "
             "(docs/constraints.md)",
             sweep="no",
-        ),  # fmt: skip
+        ),
         Option(
             "max_speed",
             float,
@@ -398,7 +417,7 @@ OPTIONS: dict[str, Option] = {
             optional=True,
             none="no bound",
             sweep="no",
-        ),  # fmt: skip
+        ),
         Option(
             "max_torque",
             float,
@@ -412,7 +431,7 @@ OPTIONS: dict[str, Option] = {
             optional=True,
             none="no bound",
             sweep="no",
-        ),  # fmt: skip
+        ),
         Option(
             "max_rod_force",
             float,
@@ -426,7 +445,7 @@ OPTIONS: dict[str, Option] = {
             optional=True,
             none="no bound",
             sweep="no",
-        ),  # fmt: skip
+        ),
         Option(
             "constraint_method",
             str,
@@ -437,7 +456,7 @@ OPTIONS: dict[str, Option] = {
             "augmented Lagrangian), augmented_lagrangian or sqp",
             choices=CONSTRAINT_METHODS,
             sweep="no",
-        ),  # fmt: skip
+        ),
         Option(
             "frame_start",
             str,
@@ -446,7 +465,7 @@ OPTIONS: dict[str, Option] = {
             "Frame start: phi(0) = phi0 (the paper) or static equilibrium under the load",
             choices=FRAME_STARTS,
             cylinder_default="equilibrium",
-        ),  # fmt: skip
+        ),
         Option(
             "frame_solver",
             str,
@@ -456,7 +475,7 @@ OPTIONS: dict[str, Option] = {
             "equal Dopri8 steps (diffrax), or the end state by variation of constants "
             "(duhamel: boom mode, residual as the only simulated term; docs/criteria.md)",
             choices=FRAME_SOLVERS,
-        ),  # fmt: skip
+        ),
         Option("max_iterations", int, 200, "numerics", "Optimiser iteration cap", low=1),
         Option(
             "gtol",
@@ -468,7 +487,7 @@ OPTIONS: dict[str, Option] = {
             low_open=True,
             optional=True,
             none="1e-8; 1e-6 with simulated terms",
-        ),  # fmt: skip
+        ),
         Option(
             "n_save",
             int,
@@ -477,7 +496,7 @@ OPTIONS: dict[str, Option] = {
             "Saved time points of the trajectories (0: none; jboom optimize needs >= 2)",
             low=0,
             sweep_default=0,
-        ),  # fmt: skip
+        ),
         Option(
             "chunk_size",
             int,
@@ -486,7 +505,7 @@ OPTIONS: dict[str, Option] = {
             "Points per chunk (one batched call, one file)",
             low=1,
             commands=("sweep",),
-        ),  # fmt: skip
+        ),
         Option(
             "steps_per_period",
             int,
@@ -495,7 +514,7 @@ OPTIONS: dict[str, Option] = {
             "Equal frame steps per natural period",
             low=1,
             commands=("sweep",),
-        ),  # fmt: skip
+        ),
         Option(
             "min_steps",
             int,
@@ -504,7 +523,7 @@ OPTIONS: dict[str, Option] = {
             "Minimum frame steps per motion",
             low=1,
             commands=("sweep",),
-        ),  # fmt: skip
+        ),
     )
 }
 
@@ -518,6 +537,36 @@ def options_for(command: str | None = None, *, section: str | None = None) -> li
         if (command in o.commands if command else o.section != "runner")
         and (section is None or o.section == section)
     ]
+
+
+_SWEEP_WORDS = {
+    "axis": "value or axis",
+    "fixed": "one value",
+    "no": "default only (not yet)",
+}
+
+
+def options_table() -> str:
+    """The Markdown table of every option (`docs/problem.md`), section by section: key and
+    flag, unit, default, valid values, what `jboom sweep` takes, and the help text."""
+    lines = []
+    for section, title in SECTIONS.items():
+        lines += [
+            f"### {title}",
+            "",
+            "| key | flag | unit | default | valid | jboom sweep | description |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for o in OPTIONS.values():
+            if o.section != section:
+                continue
+            default = o.default_note()
+            sweep = "runner setting" if o.section == "runner" else _SWEEP_WORDS[o.sweep]
+            flag = f"`{o.flag} TERM=W`" if o.kind is dict else f"`{o.flag}`"
+            cells = (f"`{o.name}`", flag, o.unit, default, o.range_text(), sweep, o.help)
+            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def check_keys(mapping: Mapping, command: str | None = None) -> None:

@@ -98,9 +98,7 @@ def _help(option: Option, command: str) -> str:
         text += f" {AXIS_HELP}"
     if command == "sweep" and option.sweep == "no":
         text += " jboom sweep: the default only (the batched solver does not run it yet)."
-    default = option.default_text(command=command)
-    if command == "optimize" and option.default_for("cylinder") is not option.default:
-        default += f"; cylinder mode: {option.default_text('cylinder')}"
+    default = option.default_note(command)
     return f"{text}  [default: {default}]" if default else text
 
 

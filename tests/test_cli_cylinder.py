@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 from scipy.interpolate import BSpline
 
+import jboom
 from jboom._motion.bspline import clamped_knots
 from jboom.cli import main
 
@@ -114,9 +115,7 @@ def test_cylinder_default_space_keeps_ends_and_monotone(ends, monotone):
     """Without --n-control cylinder mode resolves the frame's frequency (79 control points for
     T = 1 s at the paper's stiffness: 3 knot intervals per period plus 15) with the ends and
     monotone asked for."""
-    from jboom._problems.config import OptimizeConfig
-
-    config = OptimizeConfig(
+    config = jboom.Problem(
         mode="cylinder", n_control=None, frame_start="equilibrium", ends=ends, monotone=monotone
     )
     space = config.space()

@@ -72,6 +72,8 @@ class Problem:
     # -- values ---------------------------------------------------------------------------
 
     def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
         try:
             return self._values[name]
         except KeyError:
@@ -79,6 +81,9 @@ class Problem:
 
     def __setattr__(self, name, value):
         raise AttributeError("a Problem is immutable: use Problem.replace(...)")
+
+    def __reduce__(self):
+        return (Problem, (self._given,))
 
     def __eq__(self, other):
         return isinstance(other, Problem) and self._values == other._values

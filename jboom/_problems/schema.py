@@ -190,8 +190,10 @@ class Option:
             return value
         unit = f" in {self.unit}" if self.unit else ""
         if isinstance(value, bool) or not isinstance(value, int | float):
+            valid = "" if self.low is None else f" ({self.range_text()})"
             raise ParameterError(
-                f"{self.name} must be a number{unit}, got {value!r} ({type(value).__name__})."
+                f"{self.name} must be a number{unit}{valid}, got {value!r} "
+                f"({type(value).__name__})."
             )
         if not math.isfinite(value):
             raise ParameterError(f"{self.name} must be finite, got {value!r}.")
@@ -240,6 +242,7 @@ def _check_weights(name: str, value) -> dict:
 
 
 def _model(name, help, unit, low=0.0, low_open=True, **more):
+    """A model parameter: a float, positive unless told, that may be swept."""
     return Option(
         name,
         float,

@@ -11,12 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._criteria.constraints import check_feasible
-from .._errors import OptimisationError
+from .._errors import OptimisationError, ParameterError
 from .._model.dynamics import check_geometry
 from .._motion.trajectory import BoomMotion
 from .._optim.minimise import Status
 from .._problems.boom import OptimisationResult, optimise_motion
-from .._problems.config import OptimizeConfig
+from .._problems.problem import Problem
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
 from .._simulation.measures import Measures, measure, save_points_for
 
@@ -28,7 +28,7 @@ class OptimizeRun:
     """The outcome of one run: the optimiser's result, the simulation on a fine grid, and the
     JSON summary."""
 
-    config: OptimizeConfig
+    config: Problem
     result: OptimisationResult
     simulation: Simulation
     summary: dict
@@ -48,7 +48,7 @@ class OptimizeRun:
         return arrays
 
 
-def _criterion_name(config: OptimizeConfig) -> str:
+def _criterion_name(config: Problem) -> str:
     """`rms_torque` (eq. 5), `torque_rate` (the comprehensive criterion) or `weighted`."""
     if any(w != 0 for name, w in config.weights.items() if name != "torque"):
         return "weighted"
@@ -83,7 +83,7 @@ def _every(simulation: Simulation, factor: int) -> Simulation:
     return jax.tree.map(lambda x: x[::factor] if np.ndim(x) == 1 else x, simulation)
 
 
-def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
+def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
     """Run the simulation and the measures once on a stand-in motion of the optimum's shape
     (a linear ramp of control points, built in NumPy: no eager JAX operations to compile),
     only to get them compiled. Started in a thread while the optimiser compiles: XLA releases
@@ -96,8 +96,12 @@ def _compile_ahead(params, manoeuvre, space, config: OptimizeConfig, settings):
     )
 
 
-def run_optimize(config: OptimizeConfig) -> OptimizeRun:
+def run_optimize(config: Problem) -> OptimizeRun:
     """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
+    if config.n_save < 2:
+        raise ParameterError(
+            f"n_save must be >= 2 for jboom optimize (its arrays and figures), got {config.n_save}."
+        )
     if config.mode == "cylinder":
         return _run_cylinder(config)
     params = config.parameters()
@@ -150,7 +154,7 @@ def run_optimize(config: OptimizeConfig) -> OptimizeRun:
     return OptimizeRun(config, result, simulation, summary)
 
 
-def _constraint_summary(config: OptimizeConfig, result: OptimisationResult) -> dict:
+def _constraint_summary(config: Problem, result: OptimisationResult) -> dict:
     """The constraints, their remaining violations (degrees for angles) and whether they are
     satisfied (`optimise_motion` raises when they are not, so a written result always is)."""
     v = jax.tree.map(np.asarray, result.violation)
@@ -230,7 +234,7 @@ def _summary(config, criterion, measures: Measures, *, criterion_value, residual
     }
 
 
-def _run_cylinder(config: OptimizeConfig) -> OptimizeRun:
+def _run_cylinder(config: Problem) -> OptimizeRun:
     """Cylinder mode (`jboom.optimise_cylinder_motion`): the arrays' `psi` is the command
     $\\psi = \\alpha - \\varphi$ of the optimum, `residual_amplitude` the frame's vibration once
     the cylinder holds $\\psi(T)$ (from the coupled simulation of the command), and the summary

@@ -111,7 +111,7 @@ def run_optimize(config: Problem) -> OptimizeRun:
     if constraints is not None:  # infeasible bounds fail now, before anything compiles
         check_feasible(params, manoeuvre, constraints)
     # diffrax's own Dopri8 (the same method as the default unrolled one, to round-off): one
-    # simulation runs here, and its program compiles 0.5 s faster (docs/performance.md).
+    # simulation runs here, and its program compiles faster.
     settings = SimulationSettings(solver="dopri8-diffrax")
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         ahead = pool.submit(_compile_ahead, params, manoeuvre, space, config, settings)

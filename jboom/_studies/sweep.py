@@ -7,12 +7,12 @@ Output folder layout:
   holds another hash is refused, and nothing in it is touched);
 - `chunks/chunk-NNNNN.npz`: one file per finished chunk (written to a temporary file, synced,
   then renamed: a chunk file is complete or absent), holding its point indices;
-- `sweep.nc` (the labelled dataset, `jboom._dataset`), `summary.json` and `provenance.json`,
+- `sweep.nc` (the labelled dataset, `jboom._io.dataset`), `summary.json` and `provenance.json`,
   written when every chunk is done.
 
 Points are sorted by the number of frame steps they need before being cut into chunks (most
 expensive first, so that the progress bar's ETA errs on the long side), so that the lanes of one
-chunk need similar step counts (see `jboom._sweep`).
+chunk need similar step counts (see `jboom._studies.batch`).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ AXIS_HELP = "A value, or an axis START:STOP:N[:log] or A,B,..."
 
 def quick_compile_flags() -> list[str]:
     """XLA flags for programs that run once: the CPU backend's LLVM optimisation level 0, and
-    (on jaxlib 0.10, where it was measured) XLA's classic loop emitters instead of its newer
+    (on jaxlib 0.10) XLA's classic loop emitters instead of its newer
     fusion emitters, which compile several times slower. An unknown flag aborts XLA, so the
     second is set only for the jaxlib versions known to have it."""
     from importlib.metadata import PackageNotFoundError, version
@@ -46,10 +46,8 @@ def configure_jax(quick_compile: bool = False) -> None:
     - `quick_compile` (`jboom optimize`): XLA flags that trade run time for compile time
       (`quick_compile_flags`), unless JAX was imported before this call (e.g. by a test) or
       `XLA_FLAGS` already sets them. Such a command runs each of its programs once, in
-      milliseconds, after seconds of compilation. Measured on this project's 2-core CPU (jax
-      0.10.2): the optimiser compiles in 0.34 s instead of 1.44 s and the simulation in 0.59 s
-      instead of 1.99 s, their runs take 0.47 ms and 5.2 ms instead of 0.50 ms and 4.8 ms, and
-      the results agree to round-off (6e-16 relative in the RMS torque). `jboom sweep`, whose
+      milliseconds, after seconds of compilation; the results agree with XLA's defaults to
+      round-off (`experiments/benchmark_optimize.py` times the cold command). `jboom sweep`, whose
       programs run long, keeps XLA's defaults.
     """
     if os.environ.get("JBOOM_NO_CACHE", "") in ("", "0"):

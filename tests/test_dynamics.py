@@ -244,7 +244,9 @@ def test_static_frame_angle_vmaps_over_a_stiffness_batch():
 
 
 def test_grad_with_respect_to_the_parameter_pytree():
-    p = jboom.BoomParameters()
+    # Explicit values make the inertias and the arm leaves of their own, so the cotangent
+    # holds the partial derivatives with respect to them (the paper's values).
+    p = jboom.BoomParameters(boom_inertia=1600.0, frame_inertia=400.0 / 3, frame_gravity_arm=2.0)
     a = np.deg2rad(60.0)
     g = jax.grad(lambda q: jboom.static_frame_angle(q, a))(p)
     assert isinstance(g, jboom.BoomParameters)

@@ -45,11 +45,15 @@ def test_gradient_wrt_parameters_matches_finite_differences(field):
     manoeuvre = jboom.Manoeuvre()
     free = space.free_part(space.initial_coefficients(0.785, 1.48))
 
+    # J1 is derived from m1 and l1 unless set: setting it makes it a leaf that tree_at replaces
+    # (and the derivatives with respect to m1 and l1 are then the total ones through J1).
+    base = jboom.BoomParameters(boom_inertia=1600.0) if field == "boom_inertia" else PAPER
+
     def rms(value):
-        params = eqx.tree_at(lambda p: getattr(p, field), PAPER, value)
+        params = eqx.tree_at(lambda p: getattr(p, field), base, value)
         return jboom.RMSTorque()(params, space.motion(free, manoeuvre))
 
-    x0 = float(getattr(PAPER, field))
+    x0 = float(getattr(base, field))
     grad = float(jax.grad(rms)(jnp.asarray(x0)))
     fd = _central_difference(lambda v: float(rms(jnp.asarray(v))), x0, 1e-6 * x0)
     assert grad == pytest.approx(fd, rel=1e-6)

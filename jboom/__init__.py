@@ -1,13 +1,19 @@
 """jboom: optimal luffing motion of a hydraulic crane boom on an elastic base, in JAX.
 
 The public API. Every name is defined in a private module of its own concept and re-exported
-here. Names load on first use (PEP 562), so that `jboom --help` and the CLI's start-up do not
-pay for JAX and equinox before they are needed.
+here; `_EXPORTS` is the one list of them (`__all__` is made from it, and a test checks the
+`TYPE_CHECKING` imports below against it). Names load on first use (PEP 562), so that
+`jboom --help` and the CLI's start-up do not pay for JAX and equinox before they are needed.
+
+Two public submodules load on first access too: `jboom.reference` (the independent scipy and
+CasADi reference solvers) and `jboom.io` (writing results: atomic folders, provenance,
+figures).
 """
 
-import importlib
 import importlib.metadata
 from typing import TYPE_CHECKING
+
+from ._lazy import lazy_exports
 
 __version__ = importlib.metadata.version("jboom")
 
@@ -33,6 +39,7 @@ _EXPORTS = {
     "CylinderSimulation": "_problems.cylinder",
     "cylinder_end_angles": "_problems.cylinder",
     "evaluate_cylinder_motion": "_problems.cylinder",
+    "fit_command": "_problems.cylinder",
     "held_frame_angle": "_problems.cylinder",
     "optimise_cylinder_motion": "_problems.cylinder",
     "simulate_cylinder": "_problems.cylinder",
@@ -51,11 +58,13 @@ _EXPORTS = {
     "ParameterError": "_errors",
     "SimulationError": "_errors",
     "ConstraintViolation": "_criteria.constraints",
+    "residual_constraint": "_criteria.constraints",
     "MotionConstraints": "_criteria.constraints",
     "MinimiseResult": "_optim.minimise",
     "MinimiseSettings": "_optim.minimise",
     "Status": "_optim.minimise",
     "minimise": "_optim.minimise",
+    "newton_direction": "_optim.minimise",
     "SQPResult": "_optim.sqp",
     "SQPSettings": "_optim.sqp",
     "sqp": "_optim.sqp",
@@ -63,6 +72,9 @@ _EXPORTS = {
     "optimise_motion": "_problems.boom",
     "solve_constrained_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
+    "frame_end_forward": "_problems.zero_residual",
+    "residual_and_jacobian": "_problems.zero_residual",
+    "solve_zero_residual": "_problems.zero_residual",
     "BoomParameters": "_model.parameters",
     "OpenLoopResponse": "_studies.robust",
     "RobustCriterion": "_studies.robust",
@@ -72,11 +84,13 @@ _EXPORTS = {
     "Simulation": "_simulation.frame",
     "SimulationSettings": "_simulation.frame",
     "check_simulation": "_simulation.frame",
+    "equal_step_settings": "_simulation.frame",
     "fixed_steps_for": "_simulation.frame",
     "frame_initial_angle": "_simulation.frame",
     "frame_measures": "_simulation.frame",
     "integrate_frame": "_simulation.frame",
     "simulate": "_simulation.frame",
+    "UnrolledDopri8": "_simulation.solver",
     "FrameSettings": "_studies.batch",
     "PointResult": "_studies.batch",
     "broadcast_batch": "_studies.batch",
@@ -96,24 +110,13 @@ _EXPORTS = {
 
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name):
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'jboom' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"jboom.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), submodules=("io", "reference"))
 
 
 if TYPE_CHECKING:
     from ._criteria.constraints import ConstraintViolation as ConstraintViolation
     from ._criteria.constraints import MotionConstraints as MotionConstraints
+    from ._criteria.constraints import residual_constraint as residual_constraint
     from ._criteria.criteria import TERMS as TERMS
     from ._criteria.criteria import RMSTorque as RMSTorque
     from ._criteria.criteria import TorqueRate as TorqueRate
@@ -154,6 +157,7 @@ if TYPE_CHECKING:
     from ._optim.minimise import MinimiseSettings as MinimiseSettings
     from ._optim.minimise import Status as Status
     from ._optim.minimise import minimise as minimise
+    from ._optim.minimise import newton_direction as newton_direction
     from ._optim.sqp import SQPResult as SQPResult
     from ._optim.sqp import SQPSettings as SQPSettings
     from ._optim.sqp import sqp as sqp
@@ -165,19 +169,25 @@ if TYPE_CHECKING:
     from ._problems.cylinder import CylinderSimulation as CylinderSimulation
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
+    from ._problems.cylinder import fit_command as fit_command
     from ._problems.cylinder import held_frame_angle as held_frame_angle
     from ._problems.cylinder import optimise_cylinder_motion as optimise_cylinder_motion
     from ._problems.cylinder import simulate_cylinder as simulate_cylinder
+    from ._problems.zero_residual import frame_end_forward as frame_end_forward
+    from ._problems.zero_residual import residual_and_jacobian as residual_and_jacobian
+    from ._problems.zero_residual import solve_zero_residual as solve_zero_residual
     from ._simulation.frame import FRAME_STARTS as FRAME_STARTS
     from ._simulation.frame import FrameMeasures as FrameMeasures
     from ._simulation.frame import Simulation as Simulation
     from ._simulation.frame import SimulationSettings as SimulationSettings
     from ._simulation.frame import check_simulation as check_simulation
+    from ._simulation.frame import equal_step_settings as equal_step_settings
     from ._simulation.frame import fixed_steps_for as fixed_steps_for
     from ._simulation.frame import frame_initial_angle as frame_initial_angle
     from ._simulation.frame import frame_measures as frame_measures
     from ._simulation.frame import integrate_frame as integrate_frame
     from ._simulation.frame import simulate as simulate
+    from ._simulation.solver import UnrolledDopri8 as UnrolledDopri8
     from ._studies.batch import FrameSettings as FrameSettings
     from ._studies.batch import PointResult as PointResult
     from ._studies.batch import broadcast_batch as broadcast_batch

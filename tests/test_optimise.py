@@ -131,20 +131,20 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
     and where it is indefinite the step with the eigenvalues' magnitudes (numpy's eigh), a
     descent direction; a nearly singular H (condition 1e14 > 1/floor) takes the floored
     eigendecomposition."""
-    from jboom._optim.minimise import _newton_direction
+    from jboom._optim.minimise import newton_direction
 
     rng = np.random.default_rng(7)
     q, _ = np.linalg.qr(rng.normal(size=(8, 8)))
     g = rng.normal(size=8)
     definite = q @ np.diag(np.logspace(0, 4, 8)) @ q.T
     np.testing.assert_allclose(
-        _newton_direction(jnp.asarray(definite), g, 1e-12),
+        newton_direction(jnp.asarray(definite), g, 1e-12),
         -np.linalg.solve(definite, g),
         rtol=1e-10,
     )
     eigenvalues = np.array([-3.0, -1.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0])
     indefinite = q @ np.diag(eigenvalues) @ q.T
-    step = np.asarray(_newton_direction(jnp.asarray(indefinite), g, 1e-12))
+    step = np.asarray(newton_direction(jnp.asarray(indefinite), g, 1e-12))
     expected = -q @ ((q.T @ g) / np.abs(eigenvalues))
     np.testing.assert_allclose(step, expected, rtol=1e-10)
     assert g @ step < 0
@@ -154,7 +154,7 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
     singular = q @ np.diag(eigenvalues) @ q.T
     floored = np.maximum(eigenvalues, 1e-12)
     np.testing.assert_allclose(
-        _newton_direction(jnp.asarray(singular), g, 1e-12),
+        newton_direction(jnp.asarray(singular), g, 1e-12),
         -q @ ((q.T @ g) / floored),
         rtol=1e-5,
     )

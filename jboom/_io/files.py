@@ -31,10 +31,13 @@ def _default(value):
 
 
 def json_bytes(obj) -> bytes:
+    """`obj` as indented JSON bytes ending in a newline; NumPy scalars and arrays become
+    numbers and lists."""
     return (json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n").encode()
 
 
 def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """`arrays` (name -> array) as the bytes of an uncompressed `.npz` file (`np.savez`)."""
     buffer = io.BytesIO()
     np.savez(buffer, **{k: np.asarray(v) for k, v in arrays.items()})
     return buffer.getvalue()

@@ -22,7 +22,7 @@ Convergence, for both: the Newton decrement $\\lambda = (\\nabla f^\\top |H|^{-1
 Newton first tests a new iterate with the last Hessian and computes the current one only if
 that test fails, so the converged iterate's Hessian is never evaluated (near the optimum
 the two decrements differ at the order of the last step). The step itself is a Cholesky
-solve where $H$ is positive definite and well conditioned (`_newton_direction`), the
+solve where $H$ is positive definite and well conditioned (`newton_direction`), the
 floored eigendecomposition otherwise.
 """
 
@@ -43,6 +43,7 @@ __all__ = [
     "MinimiseSettings",
     "Status",
     "minimise",
+    "newton_direction",
     "scale_by_modified_newton",
 ]
 
@@ -121,17 +122,25 @@ def _modified_eigh(hessian, floor):
     return vectors, magnitude
 
 
-def _newton_direction(hessian, grad, floor):
-    """$-|H|_\\epsilon^{-1} g$: the exact Newton step by a Cholesky factorisation where $H$
-    is positive definite and well conditioned (the usual case near an optimum; about ten
-    times cheaper than an eigendecomposition for $n = 16$), the floored eigendecomposition
-    otherwise.
+def newton_direction(hessian, grad, floor):
+    """The modified Newton step $d = -|H|_\\epsilon^{-1} g$ of `minimise`'s Newton method.
 
-    The Cholesky step $d = -H^{-1} g$ is taken when the factorisation succeeds and the step's
-    Rayleigh quotient $d^\\top H d / d^\\top d$ (a weighted mean of the eigenvalues that the
-    step is made of) is at least $\\epsilon \\lVert H\\rVert_F \\ge \\epsilon\\lambda_{max}$; a
-    step dominated by eigenvalues below the floor (or an indefinite $H$) takes the
-    eigendecomposition."""
+    $|H|_\\epsilon = V \\max(|\\Lambda|, \\epsilon\\max|\\Lambda|) V^\\top$ for the eigendecomposition
+    $H = V\\Lambda V^\\top$ of the symmetrised Hessian: the eigenvalues' magnitudes, floored at
+    `floor` $= \\epsilon$ times the largest, so that $d$ is a descent direction for any $H$. Where
+    $H$ is positive definite and well conditioned (the usual case near an optimum) this is the
+    exact Newton step $-H^{-1} g$, computed by a Cholesky factorisation (about ten times cheaper
+    than an eigendecomposition for $n = 16$): it is taken when the factorisation succeeds and
+    the step's Rayleigh quotient $d^\\top H d / d^\\top d$ (a weighted mean of the eigenvalues
+    that the step is made of) is at least $\\epsilon \\lVert H\\rVert_F \\ge
+    \\epsilon\\lambda_{max}$; a step dominated by eigenvalues below the floor (or an indefinite
+    $H$) takes the eigendecomposition.
+
+    **Arguments:** `hessian` $H$ ($n \\times n$), `grad` $g$ ($n$), `floor` $\\epsilon$ (e.g.
+    1e-12). Jit-, vmap- and grad-friendly.
+
+    **Returns:** the step $d$ ($n$).
+    """
     step, definite = _cholesky_step(hessian, grad, floor)
 
     def by_eigh():
@@ -142,7 +151,7 @@ def _newton_direction(hessian, grad, floor):
 
 
 def _cholesky_step(hessian, grad, floor):
-    """The exact Newton step $-H^{-1} g$ by Cholesky, and whether `_newton_direction` takes it
+    """The exact Newton step $-H^{-1} g$ by Cholesky, and whether `newton_direction` takes it
     (the factorisation succeeded and the step's Rayleigh quotient is at least
     $\\epsilon\\lVert H\\rVert_F$)."""
     hessian = 0.5 * (hessian + hessian.T)
@@ -167,7 +176,7 @@ def scale_by_modified_newton(
 
     def update(updates, state, params=None, *, hessian, **extra_args):
         del params, extra_args
-        return _newton_direction(hessian, updates, eigenvalue_floor), state
+        return newton_direction(hessian, updates, eigenvalue_floor), state
 
     return optax.GradientTransformationExtraArgs(init, update)
 
@@ -248,7 +257,7 @@ def minimise(
 
         def newton_step(grad, hess):
             # The step is computed once per iterate (one factorisation) and carried.
-            direction = _newton_direction(hess, grad, floor)
+            direction = newton_direction(hess, grad, floor)
             return jnp.sqrt(jnp.maximum(-grad @ direction, 0.0)), direction
 
         if derivatives is None:

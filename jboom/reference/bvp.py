@@ -81,9 +81,12 @@ from scipy.integrate import solve_bvp
 
 __all__ = [
     "RMSTorqueBVPSolution",
+    "TorqueRateBVPSolution",
     "euler_poisson_fourth_derivative",
     "paper_inertia_and_static_moment",
     "solve_rms_torque_bvp",
+    "solve_torque_rate_bvp",
+    "torque_rate_sixth_derivative",
 ]
 
 # Composite Gauss-Legendre rule used for the torque integral (points per mesh interval).

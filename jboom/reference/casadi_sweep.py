@@ -1,8 +1,8 @@
 """CasADi + IPOPT reference for the batched stiffness sweep: the same optimisation problem as
 `jboom.solve_batch` with `WeightedCriterion({"torque": 1, "residual": w})` in boom mode, built
 once as an NLP with the stiffness as a parameter and solved point after point, each warm-started
-from the previous optimum. NumPy, SciPy and CasADi only (no JAX, no jboom numerics: jboom's
-objects are read for their numbers).
+from the previous optimum. NumPy, SciPy and CasADi only (no jboom numerics: jboom's objects
+are read for their numbers). CasADi is imported when an NLP is built (the extra `compare`).
 
 **The problem** (the paper's model, boom-angle mode): the motion is the clamped B-spline of
 degree $p$ with $n$ control points on $t/T \\in [0, 1]$, its first and last $k$ control points
@@ -23,9 +23,9 @@ $K = c\\,l_2^2$, with the frame (2b) $J_2\\ddot\\varphi = -M - m_2 g\\,\\mathrm{
 - the frame by `n_steps` equal steps of scipy's DOP853 tableau (Hairer's explicit 8th-order
   Dormand-Prince pair, 12 stages), unrolled symbolically with `casadi.Function.mapaccum`.
   jboom integrates with the same number of equal steps of the Prince-Dormand 8(7) pair
-  (diffrax's `Dopri8` tableau, unrolled in `jboom._simulation.solver.UnrolledDopri8`): two different 8th-order methods, so the difference of the two
+  (diffrax's `Dopri8` tableau, unrolled in `jboom.UnrolledDopri8`): two different 8th-order methods, so the difference of the two
   optima measures both discretisations' error, not a shared one;
-- $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom.reference.transcription.frame_equilibrium`), a
+- $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom.reference.frame_equilibrium`), a
   parameter of the NLP with $c$.
 
 IPOPT minimises over $x$ with CasADi's exact Hessian (an unconstrained NLP of $n - 2k$
@@ -37,14 +37,13 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import casadi as ca
 import equinox as eqx
 import numpy as np
 import scipy.sparse
 from scipy.integrate._ivp import dop853_coefficients as dop853
 from scipy.interpolate import BSpline
 
-from jboom.reference.transcription import _constants, frame_equilibrium
+from .transcription import _constants, frame_equilibrium
 
 __all__ = ["CasadiPoint", "CasadiSweep"]
 
@@ -75,8 +74,10 @@ def _basis(n_control: int, degree: int, s: np.ndarray, derivative: int) -> np.nd
     return (spline.derivative(derivative) if derivative else spline)(s)
 
 
-def _sparse(matrix: np.ndarray) -> ca.DM:
+def _sparse(matrix: np.ndarray):
     """A CasADi sparse matrix of `matrix` (a B-spline basis has $p + 1$ non-zeros a row)."""
+    import casadi as ca
+
     matrix = np.where(np.abs(matrix) > 0, matrix, 0.0)
     return ca.DM(scipy.sparse.csc_matrix(matrix))
 
@@ -114,6 +115,8 @@ class CasadiSweep:
         jit: bool = False,
         ipopt_options: dict | None = None,
     ):
+        import casadi as ca
+
         start = time.perf_counter()
         self.params = params
         self.alpha_start = float(manoeuvre.alpha_start)
@@ -190,6 +193,8 @@ class CasadiSweep:
 
     def _finish(self, x, K, phi_eq_end, loss, residual_square, tol, jit, ipopt_options, start):
         """Build the measures function and IPOPT's solver for the loss."""
+        import casadi as ca
+
         self._measures = ca.Function(
             "measures",
             [x, ca.vertcat(K, phi_eq_end)],

@@ -4,7 +4,7 @@
 
 For T = 1 s and 3 s (paper values, 45 deg -> 85 deg, frame started at static equilibrium):
 the cubic and quintic point-to-point motions, ZV and ZVD input-shaped quintics tuned to
-$\\omega = \\sqrt{c l_2^2/J_2}$ (`jboom._motion.baselines`), and three optimised motions: the RMS-torque
+$\\omega = \\sqrt{c l_2^2/J_2}$ (`jboom.input_shaped_motion`), and three optimised motions: the RMS-torque
 optimum (eq. 6), the torque-rate optimum ($\\delta$ = 0.05 s, smooth ends) and a
 residual-weighted optimum (torque + `RESIDUAL_WEIGHT` x normalised $A_{res}^2$). Writes
 `baselines.json`, `baselines.md`, `config.json`, `provenance.json` atomically; `--docs` copies
@@ -25,10 +25,12 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_directory  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._motion.baselines import BASELINES, baseline_motion, motion_measures  # noqa: E402
-from jboom._simulation.frame import SimulationSettings, fixed_steps_for  # noqa: E402
+from jboom import BASELINES, SimulationSettings, baseline_motion, fixed_steps_for, motion_measures  # noqa: E402  # noqa: E402
+from jboom.io import (  # noqa: E402
+    json_bytes,
+    provenance,
+    write_directory,
+)
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {

@@ -13,7 +13,7 @@ rest-to-rest motion's control points):
   codes (jboom: Dormand-Prince 8(7) through diffrax, Newton with a Gauss-Newton curvature;
   CasADi: the DOP853 tableau unrolled in the NLP's graph, exact Hessian), and jboom again
   with the frame's end state by variation of constants (`SimulationSettings(solver=
-  "duhamel")`, `jboom._simulation.duhamel`: no time stepping; the same Newton method, the residual's
+  "duhamel")`: no time stepping; the same Newton method, the residual's
   Jacobian by reverse mode).
 
 jboom: `jax.jit(solve_motion)` compiled ahead of time (`.lower().compile()`), then the
@@ -57,13 +57,16 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import write_benchmark  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._simulation.frame import equal_step_settings  # noqa: E402
+from jboom import equal_step_settings  # noqa: E402
+from jboom.io import (  # noqa: E402
+    provenance,
+    write_benchmark,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_sweep import machine  # noqa: E402
-from casadi_sweep import CasadiSweep  # noqa: E402
+
+from jboom.reference import CasadiSweep  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 ROOT = Path(__file__).resolve().parent.parent
@@ -183,7 +186,7 @@ def newton_anatomy(n_control, calls=400):
     `minimise`, the same number of bare Newton iterations (gradient, Hessian,
     Newton step; no line search, no bookkeeping), and each part alone, 100 times in a
     `fori_loop` (no dispatch). Best of `calls` calls, in microseconds."""
-    from jboom._optim.minimise import _newton_direction, minimise
+    from jboom import minimise, newton_direction
 
     params = jboom.BoomParameters(stiffness=STIFFNESS)
     manoeuvre = jboom.Manoeuvre(duration=1.0)
@@ -198,7 +201,7 @@ def newton_anatomy(n_control, calls=400):
 
     def bare_newton(x):
         def body(_, y):
-            return y + _newton_direction(jax.hessian(loss)(y), jax.grad(loss)(y), 1e-12)
+            return y + newton_direction(jax.hessian(loss)(y), jax.grad(loss)(y), 1e-12)
 
         return jax.lax.fori_loop(0, iterations + 1, body, x)  # one more, for the last test
 
@@ -216,7 +219,7 @@ def newton_anatomy(n_control, calls=400):
         "gradient": (hundred(jax.grad(loss)), x0, 100),
         # H @ y consumes the whole Hessian (a slice of it could let XLA drop tangents)
         "hessian": (hundred(lambda y: jax.hessian(loss)(y) @ y), x0, 100),
-        "newton_step": (hundred(lambda g: _newton_direction(hessian, g, 1e-12)), gradient, 100),
+        "newton_step": (hundred(lambda g: newton_direction(hessian, g, 1e-12)), gradient, 100),
         "eigh": (hundred(lambda h: jnp.linalg.eigh(h)[1]), hessian, 100),
     }
     out = {"iterations": iterations}

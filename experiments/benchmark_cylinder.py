@@ -32,9 +32,13 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, replace_marked_section, write_directory  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom.reference.transcription import solve_transcription  # noqa: E402
+from jboom.io import (  # noqa: E402
+    json_bytes,
+    provenance,
+    replace_marked_section,
+    write_directory,
+)
+from jboom.reference import solve_transcription  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_optimize import machine  # noqa: E402

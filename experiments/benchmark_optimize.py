@@ -30,10 +30,14 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, replace_marked_section, write_directory  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._problems.boom import solve_motion  # noqa: E402
-from jboom.reference.bvp import solve_rms_torque_bvp  # noqa: E402
+from jboom import solve_motion  # noqa: E402
+from jboom.io import (  # noqa: E402
+    json_bytes,
+    provenance,
+    replace_marked_section,
+    write_directory,
+)
+from jboom.reference import solve_rms_torque_bvp  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CASES = (1.0, 3.0)

@@ -1,6 +1,6 @@
 """Benchmark: the cost of one step of the frame simulation, diffrax's Dopri8 against the unrolled
-one (`jboom._simulation.solver.UnrolledDopri8`), and of the residual's Jacobian, forward mode against the
-sensitivity quadrature (`jboom._problems.zero_residual.residual_and_jacobian`), side by side in one run.
+one (`jboom.UnrolledDopri8`), and of the residual's Jacobian, forward mode against the
+sensitivity quadrature (`jboom.residual_and_jacobian`), side by side in one run.
 
 Rows (equal steps, end state saved only, median of `--repeats` compiled calls):
 
@@ -8,7 +8,7 @@ Rows (equal steps, end state saved only, median of `--repeats` compiled calls):
   `diffrax.Dopri5`: what each solver's step costs apart from the vector field;
 - the frame (2b) driven by the torque (4) of the quintic motion, paper values, c = 1e6
   (552 steps over T = 1 s), the spline's interval coefficients gathered with `jnp.take` (the
-  session-2 evaluation) and by indexing (`jboom._motion.bspline.evaluate_piecewise`);
+  session-2 evaluation) and by indexing (as jboom's B-spline evaluation does);
 - the residual's 2 x 16 Jacobian for one lane and per lane of a batch of 64 (c = 1e5 to 1e6).
 
     python experiments/benchmark_solver.py [--repeats 20] [--out DIR] [--docs]
@@ -33,12 +33,18 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._criteria.constraints import residual_constraint  # noqa: E402
-from jboom._io.files import write_benchmark  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._model.dynamics import boom_torque, frame_acceleration  # noqa: E402
-from jboom._problems.zero_residual import frame_end_forward, residual_and_jacobian  # noqa: E402
-from jboom._simulation.solver import UnrolledDopri8  # noqa: E402
+from jboom import (  # noqa: E402  # noqa: E402
+    UnrolledDopri8,  # noqa: E402
+    boom_torque,
+    frame_acceleration,
+    frame_end_forward,
+    residual_and_jacobian,
+    residual_constraint,  # noqa: E402
+)
+from jboom.io import (  # noqa: E402
+    provenance,
+    write_benchmark,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_sweep import machine  # noqa: E402

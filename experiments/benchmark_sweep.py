@@ -12,7 +12,7 @@ one run three ways at matched accuracy:
 The criterion is `WeightedCriterion({"torque": 1, "residual": w})` in boom mode: the RMS torque
 plus the residual vibration after the move, so the optimum depends on the stiffness. Its frame
 simulation takes equal steps, 20 per period of the stiffest point, in both codes (jboom:
-Dormand-Prince 8(7) through diffrax, `jboom._simulation.solver.UnrolledDopri8`; CasADi: scipy's DOP853
+Dormand-Prince 8(7) through diffrax, `jboom.UnrolledDopri8`; CasADi: scipy's DOP853
 tableau). Then a scaling curve: jboom's throughput against
 the batch size.
 
@@ -42,11 +42,14 @@ import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_directory  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
+from jboom.io import (  # noqa: E402
+    json_bytes,
+    provenance,
+    write_directory,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from casadi_sweep import CasadiSweep  # noqa: E402
+from jboom.reference import CasadiSweep  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 ROOT = Path(__file__).resolve().parent.parent
@@ -93,24 +96,31 @@ class Problem:
         return params, jboom.broadcast_batch(jboom.Manoeuvre(duration=self.duration), n)
 
     def compiled_batch(self, n):
-        """`solve_batch`'s program for `n` points, compiled ahead of time: the compile time
-        and a call that runs it (the batch placed on the devices as `solve_batch` does).
-        Memoised: a second call for `n` reports the first one's compile time."""
+        """`solve_batch`'s program for `n` points, compiled ahead of time: `jax.vmap` of
+        `solve_point` over the batch placed on the devices with `solve_batch`'s sharding (one
+        axis split over them); the compile time and a call that runs it. Memoised: a second
+        call for `n` reports the first one's compile time."""
         if n in self._compiled:
             return self._compiled[n]
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-        from jboom._studies.batch import _solve_sharded
 
         devices = jax.devices()
         assert n % len(devices) == 0, "choose batch sizes that are multiples of the devices"
         sharding = NamedSharding(Mesh(np.asarray(devices), ("points",)), PartitionSpec("points"))
         batch = (*self.batch(n), jboom.broadcast_batch(self.criterion, n))
         batch = jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, batch)
-        args = (batch, self.space, self.settings, self.frame, sharding)
+        space, settings, frame = self.space, self.settings, self.frame
+
+        @eqx.filter_jit
+        def program(batch):
+            def lane(params, manoeuvre, criterion):
+                return jboom.solve_point(params, manoeuvre, space, criterion, settings, frame)
+
+            return jax.vmap(lane)(*batch)
+
         start = time.perf_counter()
-        compiled = _solve_sharded.lower(*args).compile()
-        self._compiled[n] = time.perf_counter() - start, lambda: compiled(*args)
+        compiled = program.lower(batch).compile()
+        self._compiled[n] = time.perf_counter() - start, lambda: compiled(batch)
         return self._compiled[n]
 
 
@@ -135,7 +145,7 @@ def bench_jboom(problem: Problem, points: int, runs: int):
 
     def lane(i):
         p, m = jax.tree.map(lambda x: x[i], (params, manoeuvre))
-        return (p, m, problem.criterion, problem.space, problem.settings, problem.frame)
+        return (p, m, problem.space, problem.criterion, problem.settings, problem.frame)
 
     start = time.perf_counter()
     single = eqx.filter_jit(jboom.solve_point).lower(*lane(0)).compile()
@@ -337,7 +347,7 @@ def main(argv=None):
     }
     print(json.dumps(report, indent=2))
     figure = scaling_figure(report)
-    from jboom._io.plotting import figure_png
+    from jboom.io import figure_png
 
     png = figure_png(figure)
     write_directory(

@@ -1,5 +1,5 @@
 """Benchmark: the zero-residual boom-mode solve (paper values, 45 deg -> 85 deg, RMS torque,
-frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom._problems.zero_residual`, with the
+frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom.solve_zero_residual`, with the
 transition-matrix constraint Jacobian, and at T = 1 s also with the forward-mode one; and with
 the frame's end state by variation of constants, `SimulationSettings(solver="duhamel")`) and by
 the augmented Lagrangian (`jboom.optimise_motion` with
@@ -36,10 +36,15 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_directory  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._problems.zero_residual import solve_zero_residual  # noqa: E402
-from jboom._simulation.frame import equal_step_settings  # noqa: E402
+from jboom import (  # noqa: E402
+    equal_step_settings,
+    solve_zero_residual,
+)
+from jboom.io import (  # noqa: E402
+    json_bytes,
+    provenance,
+    write_directory,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_cylinder import REFERENCE, bench_casadi  # noqa: E402

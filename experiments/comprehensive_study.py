@@ -8,8 +8,7 @@ $C_\\delta = [\\frac1T\\int (M^2 + \\delta^2 \\dot M^2)dt]^{1/2}$ for each delta
 evaluated by RMS M, RMS M' (quadrature) and A_res (adaptive diffrax simulation from static
 equilibrium). Part 2: for each stiffness c in `STIFFNESSES`, the RMS-torque optimum and the
 optimum of torque + `RESIDUAL_WEIGHT` x (A_res / (S / c l2^2))^2 (L-BFGS through the
-simulation): their RMS torque and A_res. Cylinder mode is not included (jboom._problems.cylinder has not
-landed in the repository).
+simulation): their RMS torque and A_res. Cylinder mode is not included.
 
 Writes `study.json`, `study.md`, `comprehensive_*.png`, `config.json`, `provenance.json`
 atomically; `--docs` copies the figures into docs/figures/ and the tables into
@@ -30,10 +29,14 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_directory  # noqa: E402
-from jboom._io.plotting import figure_png, pyplot  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._motion.baselines import motion_measures  # noqa: E402
+from jboom import motion_measures  # noqa: E402
+from jboom.io import (  # noqa: E402  # noqa: E402
+    figure_png,
+    json_bytes,
+    provenance,  # noqa: E402
+    pyplot,
+    write_directory,
+)
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {

@@ -22,10 +22,13 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import write_experiment  # noqa: E402
-from jboom._io.plotting import figure_png, pyplot  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom.reference.transcription import solve_transcription  # noqa: E402
+from jboom.io import (  # noqa: E402
+    figure_png,
+    provenance,
+    pyplot,
+    write_experiment,
+)
+from jboom.reference import solve_transcription  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 DURATIONS = (1.0,) if SMOKE else (1.0, 3.0)

@@ -22,9 +22,12 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_directory  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom.reference.transcription import refine_transcription  # noqa: E402
+from jboom.io import (  # noqa: E402
+    json_bytes,
+    provenance,
+    write_directory,
+)
+from jboom.reference import refine_transcription  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 #: (duration T in s, stiffness c in N/m, rate weight delta in s, grids).

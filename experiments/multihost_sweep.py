@@ -64,8 +64,8 @@ def main(argv=None):
     result = jboom.solve_batch(
         params,
         manoeuvre,
-        criterion,
         jboom.SplineSpace(n_control=args.n_control),
+        criterion,
         jboom.MinimiseSettings(gtol=1e-6),
         jboom.FrameSettings(max_steps=1024),
     )

@@ -26,10 +26,14 @@ import numpy as np  # noqa: E402
 import scipy.integrate  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_directory  # noqa: E402
-from jboom._io.plotting import figure_png, pyplot  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom.reference.bvp import solve_rms_torque_bvp  # noqa: E402
+from jboom.io import (  # noqa: E402  # noqa: E402
+    figure_png,
+    json_bytes,
+    provenance,  # noqa: E402
+    pyplot,
+    write_directory,
+)
+from jboom.reference import solve_rms_torque_bvp  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 DURATIONS = (1.0, 3.0)

@@ -32,14 +32,18 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_experiment  # noqa: E402
-from jboom._io.plotting import figure_png, pyplot  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
-from jboom._problems.cylinder import fit_command  # noqa: E402
-from jboom._studies.robust import with_stiffness  # noqa: E402
+from jboom import fit_command  # noqa: E402
+from jboom.io import (  # noqa: E402  # noqa: E402
+    figure_png,
+    json_bytes,
+    provenance,  # noqa: E402
+    pyplot,
+    write_experiment,
+)
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {
@@ -63,6 +67,11 @@ CONFIG = {
 }
 
 
+def _with_stiffness(params, stiffness):
+    """`params` with the base stiffness `stiffness` (N/m)."""
+    return eqx.tree_at(lambda p: p.stiffness, params, np.float64(stiffness))
+
+
 def cylinder_command(params, manoeuvre, motion, n_control: int, n_samples: int = 2001):
     """The cylinder-mode counterpart of a boom motion: the quasi-static command
     $\\psi(t) = \\alpha(t) - \\varphi_{eq}(\\alpha(t))$ at the design parameters (what makes
@@ -82,7 +91,7 @@ def cylinder_response(psi, params, grid, alpha_end) -> dict:
     (the coupled simulation, adaptive Dopri8 at rtol 1e-10)."""
     rows = []
     for c in grid:
-        sim = jboom.evaluate_cylinder_motion(psi, with_stiffness(params, c), alpha_end=alpha_end)
+        sim = jboom.evaluate_cylinder_motion(psi, _with_stiffness(params, c), alpha_end=alpha_end)
         rows.append([sim.rms_torque, sim.residual_amplitude, sim.alpha_end_error])
     rms_torque, residual, alpha_end_error = np.asarray(rows, dtype=float).T
     return {

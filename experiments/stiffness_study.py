@@ -16,7 +16,7 @@ for T = 1 s and 3 s (paper values otherwise, 45 deg -> 85 deg, boom-angle mode).
 
 With SMOKE=1 the grids shrink so that a test runs the script end to end. Writes `results.json`,
 `arrays.npz`, `config.json`, `provenance.json` and the figures `stiffness_*.png`; the folder
-appears at once (`jboom._io.files.write_experiment`). `--docs` also copies the figures to
+appears at once (`jboom.io.write_experiment`). `--docs` also copies the figures to
 docs/figures/.
 """
 
@@ -37,9 +37,13 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.files import json_bytes, write_experiment  # noqa: E402
-from jboom._io.plotting import figure_png, pyplot  # noqa: E402
-from jboom._io.provenance import provenance  # noqa: E402
+from jboom.io import (  # noqa: E402  # noqa: E402
+    figure_png,
+    json_bytes,
+    provenance,  # noqa: E402
+    pyplot,
+    write_experiment,
+)
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 CONFIG = {

@@ -15,8 +15,11 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._model.dynamics import boom_torque, frame_acceleration  # noqa: E402
-from jboom._simulation.solver import UnrolledDopri8  # noqa: E402
+from jboom import (  # noqa: E402
+    UnrolledDopri8,
+    boom_torque,
+    frame_acceleration,
+)
 
 B = 64
 c = np.geomspace(1e5, 1e6, B)

@@ -212,8 +212,8 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
     batched = solve_batch(
         broadcast_batch(jboom.BoomParameters(stiffness=stiffness)),
         broadcast_batch(jboom.Manoeuvre(), stiffness.size),
-        criterion,
         space,
+        criterion,
         jboom.MinimiseSettings(gtol=1e-6),
         FrameSettings(max_steps=1024),
     )

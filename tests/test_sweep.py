@@ -61,7 +61,7 @@ def test_each_lane_equals_its_single_point_solve(batched):
     single_point = eqx.filter_jit(solve_point)
     for i in (0, 4):
         params, manoeuvre = _lane(i)
-        alone = single_point(params, manoeuvre, jboom.RMSTorque(), SPACE, frame=FRAME)
+        alone = single_point(params, manoeuvre, SPACE, jboom.RMSTorque(), frame=FRAME)
         for name in ("criterion", "phi_min", "phi_max", "phi_deviation_rms", "residual_amplitude"):
             assert float(getattr(batched, name)[i]) == pytest.approx(
                 float(getattr(alone, name)), rel=1e-9

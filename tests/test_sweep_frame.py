@@ -39,7 +39,7 @@ def batched():
     params = broadcast_batch(jboom.BoomParameters(stiffness=STIFFNESS))
     manoeuvre = broadcast_batch(jboom.Manoeuvre(), STIFFNESS.size)
     assert _criterion().needs_simulation
-    return solve_batch(params, manoeuvre, _criterion(), SPACE, SETTINGS, FRAME)
+    return solve_batch(params, manoeuvre, SPACE, _criterion(), SETTINGS, FRAME)
 
 
 def test_each_lane_equals_its_single_solve(batched):
@@ -49,8 +49,8 @@ def test_each_lane_equals_its_single_solve(batched):
         alone = single(
             jboom.BoomParameters(stiffness=c),
             jboom.Manoeuvre(),
-            _criterion(),
             SPACE,
+            _criterion(),
             SETTINGS,
             FRAME,
         )
@@ -104,8 +104,8 @@ SHARDED = textwrap.dedent(
     r = solve_batch(
         broadcast_batch(params),
         broadcast_batch(jboom.Manoeuvre(), stiffness.size),
-        criterion,
         jboom.SplineSpace(n_control=10),
+        criterion,
         jboom.MinimiseSettings(gtol=1e-6),
         FrameSettings(max_steps=1024),
     )

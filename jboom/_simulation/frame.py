@@ -68,6 +68,8 @@ __all__ = [
     "simulate",
 ]
 
+#: Values of `frame_start`: the frame starts at rest at $\varphi_0$ ("zero", the paper) or at its
+#: static equilibrium under the holding torque ("equilibrium").
 FRAME_STARTS = ("zero", "equilibrium")
 
 

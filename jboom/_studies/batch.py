@@ -247,8 +247,8 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
 def solve_point(
     params: BoomParameters,
     manoeuvre: Manoeuvre,
-    criterion=RMSTorque(),
     space: SplineSpace = SplineSpace(),
+    criterion=RMSTorque(),
     settings: MinimiseSettings = MinimiseSettings(),
     frame: FrameSettings = FrameSettings(),
 ) -> PointResult:
@@ -367,7 +367,7 @@ def _solve_sharded(batch, space, settings, frame, sharding):
         )
 
     params, manoeuvre, criterion = constrain(batch)
-    result = jax.vmap(lambda p, m, c: solve_point(p, m, c, space, settings, frame))(
+    result = jax.vmap(lambda p, m, c: solve_point(p, m, space, c, settings, frame))(
         params, manoeuvre, criterion
     )
     return constrain(result)
@@ -376,8 +376,8 @@ def _solve_sharded(batch, space, settings, frame, sharding):
 def solve_batch(
     params: BoomParameters,
     manoeuvre: Manoeuvre,
-    criterion=RMSTorque(),
     space: SplineSpace = SplineSpace(),
+    criterion=RMSTorque(),
     settings: MinimiseSettings = MinimiseSettings(),
     frame: FrameSettings = FrameSettings(),
     devices=None,

@@ -385,8 +385,8 @@ def run_sweep(
             t0 = time.perf_counter()
             result = solve_batch(
                 *_take_points((params, manoeuvre), padded),
-                broadcast_batch(criterion, padded.size),
                 space,
+                broadcast_batch(criterion, padded.size),
                 settings,
                 frame,
                 devices,

@@ -78,7 +78,7 @@ def frame_end_forward(
     """$(\\varphi(T), \\dot\\varphi(T))$ of (2b) from rest at `frame_start`, by `settings.solver`
     with `settings.fixed_steps` equal steps and diffrax's `ForwardMode` adjoint (so that
     `jax.jacfwd` works; reverse mode does not), and whether diffrax succeeded. With
-    `solver="duhamel"`: by `jboom._duhamel` (no time stepping; forward and reverse mode both
+    `solver="duhamel"`: by the Duhamel end state (no time stepping; forward and reverse mode both
     work), and whether its Picard iteration converged."""
     if settings.fixed_steps is None:
         raise ParameterError(
@@ -185,8 +185,8 @@ def residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings):
     `space.motion(x, manoeuvre)` and its $2 \\times n$ Jacobian over `x`, from one integration
     of the frame, its transition matrix $\\Phi$ and the sensitivity quadrature
     $Q(t) = \\int_0^t \\Phi^{-1} b\\, \\partial M/\\partial c\\, d\\tau$ over the control points $c$
-    ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$; see
-    `jboom._zero_residual.frame_end_transition` for the tangent equation). $Q$ never enters the
+    ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$: the tangent equation of (2b)
+    solved by variation of constants). $Q$ never enters the
     vector field, so the unrolled solver's stage combinations for it are dead code that XLA
     removes: the cost is that of the frame and $\\Phi$ plus the quadrature's integrand.
 
@@ -257,7 +257,7 @@ def solve_zero_residual(
     jacobian: str = "transition",
 ) -> tuple[jax.Array, SQPResult]:
     """Minimise `criterion.loss` (+ the space's scale penalty) over the free control points
-    subject to the zero-residual condition, by `jboom._sqp.sqp` with the criterion's exact
+    subject to the zero-residual condition, by `jboom.sqp` with the criterion's exact
     Hessian. The constraint's Jacobian: `jacobian="transition"` (default,
     `frame_end_transition`: the transition matrix read at Gauss nodes), `"sensitivity"`
     (`residual_and_jacobian`: the transition matrix with the sensitivity quadrature in the

@@ -3,15 +3,15 @@
     python experiments/problem_table.py
 
 `tests/test_problem.py` checks that the page holds the schema's table, so the page never
-drifts from `jboom._problems.schema.OPTIONS`.
+drifts from `jboom.OPTIONS`.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from jboom._io.files import replace_marked_section
-from jboom._problems.schema import options_table
+from jboom import options_table
+from jboom.io import replace_marked_section
 
 BEGIN, END = "<!-- options:begin -->", "<!-- options:end -->"
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "problem.md"

@@ -1,13 +1,19 @@
 """jboom: optimal luffing motion of a hydraulic crane boom on an elastic base, in JAX.
 
 The public API. Every name is defined in a private module of its own concept and re-exported
-here. Names load on first use (PEP 562), so that `jboom --help` and the CLI's start-up do not
-pay for JAX and equinox before they are needed.
+here; `_EXPORTS` is the one list of them (`__all__` is made from it, and a test checks the
+`TYPE_CHECKING` imports below against it). Names load on first use (PEP 562), so that
+`jboom --help` and the CLI's start-up do not pay for JAX and equinox before they are needed.
+
+Two public submodules load on first access too: `jboom.reference` (the independent scipy and
+CasADi reference solvers) and `jboom.io` (writing results: atomic folders, provenance,
+figures).
 """
 
-import importlib
 import importlib.metadata
 from typing import TYPE_CHECKING
+
+from ._lazy import lazy_exports
 
 __version__ = importlib.metadata.version("jboom")
 
@@ -30,6 +36,7 @@ _EXPORTS = {
     "CylinderSimulation": "_problems.cylinder",
     "cylinder_end_angles": "_problems.cylinder",
     "evaluate_cylinder_motion": "_problems.cylinder",
+    "fit_command": "_problems.cylinder",
     "held_frame_angle": "_problems.cylinder",
     "optimise_cylinder_motion": "_problems.cylinder",
     "simulate_cylinder": "_problems.cylinder",
@@ -50,20 +57,26 @@ _EXPORTS = {
     "ParameterError": "_errors",
     "SimulationError": "_errors",
     "ConstraintViolation": "_criteria.constraints",
+    "residual_constraint": "_criteria.constraints",
     "MotionConstraints": "_criteria.constraints",
     "MinimiseResult": "_optim.minimise",
     "MinimiseSettings": "_optim.minimise",
     "Status": "_optim.minimise",
     "minimise": "_optim.minimise",
+    "newton_direction": "_optim.minimise",
     "SQPResult": "_optim.sqp",
     "SQPSettings": "_optim.sqp",
     "sqp": "_optim.sqp",
     "OPTIONS": "_problems.schema",
+    "options_table": "_problems.schema",
     "Problem": "_problems.problem",
     "OptimisationResult": "_problems.boom",
     "optimise_motion": "_problems.boom",
     "solve_constrained_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
+    "frame_end_forward": "_problems.zero_residual",
+    "residual_and_jacobian": "_problems.zero_residual",
+    "solve_zero_residual": "_problems.zero_residual",
     "BoomParameters": "_model.parameters",
     "OpenLoopResponse": "_studies.robust",
     "RobustCriterion": "_studies.robust",
@@ -73,6 +86,7 @@ _EXPORTS = {
     "Simulation": "_simulation.frame",
     "SimulationSettings": "_simulation.frame",
     "check_simulation": "_simulation.frame",
+    "equal_step_settings": "_simulation.frame",
     "fixed_steps_for": "_simulation.frame",
     "frame_initial_angle": "_simulation.frame",
     "frame_measures": "_simulation.frame",
@@ -82,6 +96,7 @@ _EXPORTS = {
     "measure": "_simulation.measures",
     "motion_measures": "_simulation.measures",
     "save_points_for": "_simulation.measures",
+    "UnrolledDopri8": "_simulation.solver",
     "FrameSettings": "_studies.batch",
     "PointResult": "_studies.batch",
     "broadcast_batch": "_studies.batch",
@@ -101,24 +116,13 @@ _EXPORTS = {
 
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name):
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'jboom' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"jboom.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), submodules=("io", "reference"))
 
 
 if TYPE_CHECKING:
     from ._criteria.constraints import ConstraintViolation as ConstraintViolation
     from ._criteria.constraints import MotionConstraints as MotionConstraints
+    from ._criteria.constraints import residual_constraint as residual_constraint
     from ._criteria.criteria import TERMS as TERMS
     from ._criteria.criteria import RMSTorque as RMSTorque
     from ._criteria.criteria import TorqueRate as TorqueRate
@@ -158,6 +162,7 @@ if TYPE_CHECKING:
     from ._optim.minimise import MinimiseSettings as MinimiseSettings
     from ._optim.minimise import Status as Status
     from ._optim.minimise import minimise as minimise
+    from ._optim.minimise import newton_direction as newton_direction
     from ._optim.sqp import SQPResult as SQPResult
     from ._optim.sqp import SQPSettings as SQPSettings
     from ._optim.sqp import sqp as sqp
@@ -169,16 +174,22 @@ if TYPE_CHECKING:
     from ._problems.cylinder import CylinderSimulation as CylinderSimulation
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
+    from ._problems.cylinder import fit_command as fit_command
     from ._problems.cylinder import held_frame_angle as held_frame_angle
     from ._problems.cylinder import optimise_cylinder_motion as optimise_cylinder_motion
     from ._problems.cylinder import simulate_cylinder as simulate_cylinder
     from ._problems.problem import Problem as Problem
     from ._problems.schema import OPTIONS as OPTIONS
+    from ._problems.schema import options_table as options_table
+    from ._problems.zero_residual import frame_end_forward as frame_end_forward
+    from ._problems.zero_residual import residual_and_jacobian as residual_and_jacobian
+    from ._problems.zero_residual import solve_zero_residual as solve_zero_residual
     from ._simulation.frame import FRAME_STARTS as FRAME_STARTS
     from ._simulation.frame import FrameMeasures as FrameMeasures
     from ._simulation.frame import Simulation as Simulation
     from ._simulation.frame import SimulationSettings as SimulationSettings
     from ._simulation.frame import check_simulation as check_simulation
+    from ._simulation.frame import equal_step_settings as equal_step_settings
     from ._simulation.frame import fixed_steps_for as fixed_steps_for
     from ._simulation.frame import frame_initial_angle as frame_initial_angle
     from ._simulation.frame import frame_measures as frame_measures
@@ -188,6 +199,7 @@ if TYPE_CHECKING:
     from ._simulation.measures import measure as measure
     from ._simulation.measures import motion_measures as motion_measures
     from ._simulation.measures import save_points_for as save_points_for
+    from ._simulation.solver import UnrolledDopri8 as UnrolledDopri8
     from ._studies.batch import FrameSettings as FrameSettings
     from ._studies.batch import PointResult as PointResult
     from ._studies.batch import broadcast_batch as broadcast_batch

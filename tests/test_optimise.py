@@ -45,11 +45,15 @@ def test_gradient_wrt_parameters_matches_finite_differences(field):
     manoeuvre = jboom.Manoeuvre()
     free = space.free_part(space.initial_coefficients(0.785, 1.48))
 
+    # J1 is derived from m1 and l1 unless set: setting it makes it a leaf that tree_at replaces
+    # (and the derivatives with respect to m1 and l1 are then the total ones through J1).
+    base = jboom.BoomParameters(boom_inertia=1600.0) if field == "boom_inertia" else PAPER
+
     def rms(value):
-        params = eqx.tree_at(lambda p: getattr(p, field), PAPER, value)
+        params = eqx.tree_at(lambda p: getattr(p, field), base, value)
         return jboom.RMSTorque()(params, space.motion(free, manoeuvre))
 
-    x0 = float(getattr(PAPER, field))
+    x0 = float(getattr(base, field))
     grad = float(jax.grad(rms)(jnp.asarray(x0)))
     fd = _central_difference(lambda v: float(rms(jnp.asarray(v))), x0, 1e-6 * x0)
     assert grad == pytest.approx(fd, rel=1e-6)
@@ -127,20 +131,20 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
     and where it is indefinite the step with the eigenvalues' magnitudes (numpy's eigh), a
     descent direction; a nearly singular H (condition 1e14 > 1/floor) takes the floored
     eigendecomposition."""
-    from jboom._optim.minimise import _newton_direction
+    from jboom._optim.minimise import newton_direction
 
     rng = np.random.default_rng(7)
     q, _ = np.linalg.qr(rng.normal(size=(8, 8)))
     g = rng.normal(size=8)
     definite = q @ np.diag(np.logspace(0, 4, 8)) @ q.T
     np.testing.assert_allclose(
-        _newton_direction(jnp.asarray(definite), g, 1e-12),
+        newton_direction(jnp.asarray(definite), g, 1e-12),
         -np.linalg.solve(definite, g),
         rtol=1e-10,
     )
     eigenvalues = np.array([-3.0, -1.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0])
     indefinite = q @ np.diag(eigenvalues) @ q.T
-    step = np.asarray(_newton_direction(jnp.asarray(indefinite), g, 1e-12))
+    step = np.asarray(newton_direction(jnp.asarray(indefinite), g, 1e-12))
     expected = -q @ ((q.T @ g) / np.abs(eigenvalues))
     np.testing.assert_allclose(step, expected, rtol=1e-10)
     assert g @ step < 0
@@ -150,7 +154,7 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
     singular = q @ np.diag(eigenvalues) @ q.T
     floored = np.maximum(eigenvalues, 1e-12)
     np.testing.assert_allclose(
-        _newton_direction(jnp.asarray(singular), g, 1e-12),
+        newton_direction(jnp.asarray(singular), g, 1e-12),
         -q @ ((q.T @ g) / floored),
         rtol=1e-5,
     )

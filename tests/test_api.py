@@ -174,3 +174,12 @@ def test_reference_loads_lazily():
         "print(json.dumps(loaded))\n"
     )
     assert out == []
+
+
+def test_api_reference_is_current():
+    """docs/api.md is what `experiments/api_reference.py` writes from the export lists."""
+    script = Path(__file__).resolve().parents[1] / "experiments" / "api_reference.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--check"], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr

@@ -28,7 +28,6 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -38,7 +37,7 @@ from jboom._io.files import write_benchmark  # noqa: E402
 from jboom._io.provenance import provenance  # noqa: E402
 from jboom._model.dynamics import boom_torque, frame_acceleration  # noqa: E402
 from jboom._problems.zero_residual import frame_end_forward, residual_and_jacobian  # noqa: E402
-from jboom._simulation.solver import UnrolledDopri8  # noqa: E402
+from jboom._simulation.integrate import integrate  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchmark_sweep import machine  # noqa: E402
@@ -60,19 +59,9 @@ def _median_ms(fn, *args, repeats):
 
 
 def _end_state(field, solver, args):
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
-        0.0,
-        1.0,
-        1.0 / STEPS,
-        (jnp.zeros(()), jnp.zeros(())),
-        args=args,
-        saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.ConstantStepSize(),
-        max_steps=STEPS + 1,
-        throw=False,
-    )
+    """The end state by jboom's one integrator with `solver` (a `SimulationSettings.solver`)."""
+    settings = jboom.SimulationSettings(solver=solver, fixed_steps=STEPS)
+    sol = integrate(field, (jnp.zeros(()), jnp.zeros(())), 0.0, 1.0, settings, args=args)
     return sol.ys[0][-1], sol.ys[1][-1]
 
 
@@ -104,16 +93,16 @@ def step_rows(repeats):
     taylor = motion.piecewise().taylor
     rows = []
     for name, solver in (
-        ("diffrax.Dopri8", diffrax.Dopri8()),
-        ("UnrolledDopri8", UnrolledDopri8()),
-        ("diffrax.Dopri5", diffrax.Dopri5()),
+        ("diffrax.Dopri8", "dopri8-diffrax"),
+        ("UnrolledDopri8", "dopri8"),
+        ("diffrax.Dopri5", "dopri5"),
     ):
         fn = jax.jit(lambda f, s=solver: _end_state(_trivial, s, f))
         rows.append(("trivial forcing", name, _median_ms(fn, 1.0, repeats=repeats)))
     for gather in ("take", "index"):
         for name, solver in (
-            ("diffrax.Dopri8", diffrax.Dopri8()),
-            ("UnrolledDopri8", UnrolledDopri8()),
+            ("diffrax.Dopri8", "dopri8-diffrax"),
+            ("UnrolledDopri8", "dopri8"),
         ):
             fn = jax.jit(
                 lambda tay, s=solver, g=gather: _end_state(_frame_field(params, tay, g), s, None)

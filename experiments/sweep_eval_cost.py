@@ -10,13 +10,12 @@ import time
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
 from jboom._model.dynamics import boom_torque, frame_acceleration  # noqa: E402
-from jboom._simulation.solver import UnrolledDopri8  # noqa: E402
+from jboom._simulation.integrate import integrate  # noqa: E402
 
 B = 64
 c = np.geomspace(1e5, 1e6, B)
@@ -41,17 +40,8 @@ def bare(f, p):  # the residual's simulation alone: 2 states, no running integra
     def field(t, y, args):
         return y[1], frame_acceleration(p, y[0], boom_torque(p, motion(t, 0), motion(t, 2)))
 
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        UnrolledDopri8(),
-        0.0,
-        1.0,
-        1.0 / n,
-        (jnp.zeros(()), jnp.zeros(())),
-        stepsize_controller=diffrax.ConstantStepSize(),
-        max_steps=n + 1,
-        throw=False,
-    )
+    y0 = (jnp.zeros(()), jnp.zeros(()))
+    sol = integrate(field, y0, 0.0, 1.0, jboom.SimulationSettings(fixed_steps=n))
     return sol.ys[0][-1] ** 2 + sol.ys[1][-1] ** 2
 
 

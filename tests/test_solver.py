@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jboom._simulation.solver import UnrolledDopri8
+from jboom._simulation.integrate import SimulationSettings, integrate
 
 OMEGA = 20.0
 
@@ -26,30 +26,22 @@ def _exact(t):
     return x, v
 
 
-def _solve(solver, *, adaptive, ts, forcing=1.0, adjoint=diffrax.RecursiveCheckpointAdjoint()):
-    controller = (
-        diffrax.PIDController(rtol=1e-10, atol=1e-12) if adaptive else diffrax.ConstantStepSize()
+def _solve(solver, *, adaptive, ts, forcing=1.0, forward=False):
+    """By jboom's one integrator with `solver` (a `SimulationSettings.solver` name)."""
+    settings = SimulationSettings(
+        solver=solver, fixed_steps=None if adaptive else 150, max_steps=10_000
     )
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(_field),
-        solver,
-        0.0,
-        2.0,
-        None if adaptive else 2.0 / 150,
-        (jnp.asarray(1.0), jnp.asarray(0.0)),
-        args=forcing,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller,
-        max_steps=10_000,
-        adjoint=adjoint,
-    )
+    y0 = (jnp.asarray(1.0), jnp.asarray(0.0))
+    sol = integrate(_field, y0, 0.0, 2.0, settings, args=forcing, ts=ts, forward=forward)
+    assert sol.result == diffrax.RESULTS.successful
+    return sol
 
 
 @pytest.mark.parametrize("adaptive", [False, True])
 def test_same_method_as_diffrax_dopri8(adaptive):
     ts = jnp.linspace(0.0, 2.0, 37)  # off the step grid: dense output
-    ours = _solve(UnrolledDopri8(), adaptive=adaptive, ts=ts)
-    theirs = _solve(diffrax.Dopri8(), adaptive=adaptive, ts=ts)
+    ours = _solve("dopri8", adaptive=adaptive, ts=ts)
+    theirs = _solve("dopri8-diffrax", adaptive=adaptive, ts=ts)
     assert int(ours.stats["num_steps"]) == int(theirs.stats["num_steps"])
     # Equal steps: the same arithmetic, round-off apart. Adaptive: the step sizes come from
     # the error estimate, so round-off in it shifts them slightly and the two solutions
@@ -61,7 +53,7 @@ def test_same_method_as_diffrax_dopri8(adaptive):
 
 def test_against_closed_form():
     ts = np.linspace(0.0, 2.0, 37)
-    sol = _solve(UnrolledDopri8(), adaptive=False, ts=jnp.asarray(ts))
+    sol = _solve("dopri8", adaptive=False, ts=jnp.asarray(ts))
     x, v = _exact(ts)
     # 150 equal steps over 6.4 periods (23 per period): 8th-order accuracy, dense output
     np.testing.assert_allclose(sol.ys[0], x, rtol=0, atol=2e-9)
@@ -72,11 +64,11 @@ def test_derivatives_forward_and_reverse_agree_with_closed_form():
     # d x(t) / d forcing = a (cos 3t - cos w t): linear in the forcing
     ts = jnp.asarray([2.0])
 
-    def end(forcing, adjoint):
-        return _solve(UnrolledDopri8(), adaptive=False, ts=ts, forcing=forcing, adjoint=adjoint)
+    def end(forcing, forward):
+        return _solve("dopri8", adaptive=False, ts=ts, forcing=forcing, forward=forward)
 
-    forward = jax.jacfwd(lambda f: end(f, diffrax.ForwardMode()).ys[0][0])(1.0)
-    reverse = jax.grad(lambda f: end(f, diffrax.RecursiveCheckpointAdjoint()).ys[0][0])(1.0)
+    forward = jax.jacfwd(lambda f: end(f, True).ys[0][0])(1.0)
+    reverse = jax.grad(lambda f: end(f, False).ys[0][0])(1.0)
     a = 1.0 / (OMEGA**2 - 9.0)
     exact = a * (np.cos(6.0) - np.cos(2.0 * OMEGA))
     np.testing.assert_allclose(forward, exact, rtol=1e-8)

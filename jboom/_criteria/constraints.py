@@ -52,7 +52,6 @@ from .._motion.trajectory import BoomMotion, Manoeuvre
 from .._optim.augmented_lagrangian import ConstrainedSettings
 from .._optim.minimise import MinimiseSettings
 from .._simulation.frame import (
-    FRAME_STARTS,
     SimulationSettings,
     boom_torque_along,
     frame_initial_angle,
@@ -330,9 +329,3 @@ def check_feasible(params: BoomParameters, manoeuvre: Manoeuvre, constraints: Mo
                 f"rod force {np.max(force):.6g} N that holds the boom at rest at an end of the "
                 "move. Raise the bound."
             )
-
-
-def check_frame_start(frame_start) -> str:
-    if frame_start not in FRAME_STARTS:
-        raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
-    return frame_start

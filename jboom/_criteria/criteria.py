@@ -33,8 +33,10 @@ $S/(c l_2^2)$ is the frame's static deflection under the holding torque of a hor
 $F_S = S\\sqrt{a_1^2 + a_2^2}/(a_1 a_2)$ is the rod force that holds $S$ at $\\psi = 90°$.
 $$\\mathcal L = \\sum_i w_i\\,(v_i/s_i)^2, \\qquad \\text{criterion} = S\\sqrt{\\mathcal L}\\;\\text{(N m)},$$
 so that `{"torque": 1}` is $C_\\delta$ itself, and any mix reads as an equivalent torque.
-The frame terms come from one diffrax simulation of (2b) (`jboom.frame_measures`), and are
-differentiated through it.
+The frame terms come from one diffrax simulation of (2b) (`jboom.frame_measures`) that carries
+only the running integrals the terms present need; their derivatives are the forward
+sensitivities of that simulation over the spline's control points (one integration, no reverse
+pass through the solver).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from .._errors import ParameterError
 from .._model.dynamics import boom_torque, frame_natural_frequency, static_frame_angle
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion
-from .._simulation.frame import FRAME_STARTS, SimulationSettings, frame_measures
+from .._simulation.frame import SimulationSettings, check_frame_start, frame_measures
 from .._validation import concrete_or_none
 
 __all__ = [
@@ -205,8 +207,9 @@ class WeightedCriterion(eqx.Module):
     - `quadrature_order`: Gauss-Legendre points per knot interval for the torque terms.
 
     **Optimisation:** with a simulated term in the loss, `solve_motion` uses preconditioned
-    L-BFGS with the Hessian of `preconditioner_loss` (the torque terms, simulation-free), since
-    the Newton method's forward-over-reverse Hessian cannot pass diffrax's reverse-mode adjoint.
+    L-BFGS with the Hessian of `preconditioner_loss` (the torque terms, simulation-free): the
+    gradient comes from one forward sensitivity integration, the Hessian would need a
+    second-order one at every iterate.
     """
 
     weights: dict
@@ -240,8 +243,7 @@ class WeightedCriterion(eqx.Module):
             name: _nonnegative_array(f"weight of {name!r}", w) for name, w in weights.items()
         }
         self.rate_weight = _nonnegative_array("rate_weight delta (s)", rate_weight)
-        if frame_start not in FRAME_STARTS:
-            raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
+        check_frame_start(frame_start)
         if not (isinstance(n_grid, int) and n_grid >= 2):
             raise ParameterError(f"n_grid must be an integer >= 2, got {n_grid!r}.")
         if not sharpness > 0:
@@ -284,13 +286,16 @@ class WeightedCriterion(eqx.Module):
         scales = _scales(params, motion.duration)
         out = self._simulation_free_squares(params, motion)
         if self.needs_simulation:
+            integrals = {"deflection": "deflection", "rms_rod_force": "rod_force"}
             frame = frame_measures(
                 params,
                 motion,
                 frame_start=self.frame_start,
-                n_grid=self.n_grid,
+                # the grid only where the smooth maximum needs it: fewer saved states
+                n_grid=self.n_grid if "peak_rod_force" in self.weights else 2,
                 settings=self.simulation,
                 end_only=self.simulated_terms == ("residual",),
+                integrals=tuple(v for k, v in integrals.items() if k in self.weights),
             )
             for name, value in (
                 ("deflection", frame.mean_square_deflection),

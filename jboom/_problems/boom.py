@@ -35,7 +35,6 @@ from .._criteria.constraints import (
     bound_inequality,
     bound_values,
     check_feasible,
-    check_frame_start,
     frame_on_grid,
     residual_constraint,
 )
@@ -46,7 +45,7 @@ from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
 from .._optim.augmented_lagrangian import augmented_lagrangian
 from .._optim.minimise import MinimiseSettings, Status, minimise
 from .._optim.sqp import SQPSettings
-from .._simulation.frame import SimulationSettings, fixed_steps_for
+from .._simulation.frame import SimulationSettings, check_frame_start, fixed_steps_for
 from .gauss_newton import residual_gauss_newton, residual_only
 from .zero_residual import solve_zero_residual
 
@@ -124,15 +123,16 @@ def solve_motion(
     sensitivity quadrature give the residual's Jacobian, no reverse mode through the
     solver); otherwise by preconditioned L-BFGS, with the Hessian of its simulation-free
     `criterion.preconditioner_loss` at the start as the preconditioner: the modified Newton
-    method's `jax.hessian` is forward-over-reverse, and diffrax's reverse-mode
-    `RecursiveCheckpointAdjoint` has no forward mode. For the same reason the optimal motion
-    of such a criterion is not differentiated implicitly (that needs
-    the loss's Hessian): its control points carry no derivative, while the optimal value's
-    derivative is still right by the envelope theorem ($\\nabla_x f = 0$ at the optimum).
+    method's `jax.hessian` through the frame terms would cost a second-order sensitivity integration at every
+    iterate. The frame terms' derivatives are forward sensitivities of one integration
+    (`jboom.frame_measures`), so the optimal motion of such a criterion is differentiated
+    implicitly as any other (below); its Hessian-vector products are forward mode over those
+    sensitivities, compiled only where a derivative with respect to `params` or `manoeuvre`
+    is taken.
 
     Derivatives with respect to `params` and `manoeuvre` (a design sensitivity) do not
     differentiate the iterations: the optimum $x^*(\\theta)$ is a root of
-    $\\nabla_x f(x, \\theta) = 0$, so `jax.lax.custom_root` applies the implicit function
+    $\\nabla_x f(x, \\theta) = 0$, so `_implicit_optimum` applies the implicit function
     theorem, $\\partial x^*/\\partial\\theta = -H^{-1} \\partial_\\theta \\nabla_x f$, and the
     criterion's derivative reduces to the envelope theorem's $\\partial_\\theta f(x^*, \\theta)$.
     """
@@ -174,16 +174,7 @@ def solve_motion(
             hessian = jax.hessian(preconditioner)(constants[2])
         result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
 
-    def gradient(free):
-        return jax.grad(loss_at)(free, params, manoeuvre)
-
-    def tangent_solve(linear, rhs):
-        return jnp.linalg.solve(jax.jacobian(linear)(rhs), rhs)
-
-    if not simulated:
-        free = jax.lax.custom_root(gradient, result.x, lambda _, x: x, tangent_solve)
-    else:  # no implicit differentiation through a simulation (see the docstring)
-        free = result.x
+    free = _implicit_optimum(jax.grad(loss_at))(result.x, params, manoeuvre)
     value = criterion_loss(free, params, manoeuvre)
     # The history holds loss + scale penalty; the penalty is ~0 after the first Newton steps.
     return OptimisationResult(
@@ -195,6 +186,31 @@ def solve_motion(
         history=criterion.from_loss(constants[0], result.history_value),
         decrement_history=result.history_decrement,
     )
+
+
+def _implicit_optimum(gradient):
+    """The identity on the optimum $x^*$ whose derivative with respect to `params` and
+    `manoeuvre` $\\theta$ is the implicit function theorem's, from $\\nabla_x f(x^*, \\theta) = 0$
+    (`gradient(x, params, manoeuvre)`): $\\partial x^* = -H^{-1}\\,\\partial_\\theta\\nabla_x f
+    \\cdot \\partial\\theta$, $H$ the Hessian by forward mode over `gradient` (through a
+    simulation: forward mode over its forward sensitivities). The rule is traced only where a
+    derivative is taken; the iterations themselves are never differentiated."""
+
+    @jax.custom_jvp
+    def optimum(x, params, manoeuvre):
+        return x
+
+    @optimum.defjvp
+    def _optimum_jvp(primals, tangents):
+        x, params, manoeuvre = primals
+        dx, d_params, d_manoeuvre = tangents
+        _, mixed = jax.jvp(
+            lambda p, m: gradient(x, p, m), (params, manoeuvre), (d_params, d_manoeuvre)
+        )
+        hessian = jax.jacfwd(gradient)(x, params, manoeuvre)
+        return x, dx - jnp.linalg.solve(hessian, mixed)
+
+    return optimum
 
 
 def _preconditioner_loss(criterion):

@@ -16,7 +16,7 @@ H \\approx \\nabla^2 f_0 + 2 w J^\\top J .$$
 
 $\\nabla^2 f_0$ is exact (no simulation). $J$ comes from one integration of the frame with
 its transition matrix $\\Phi$ and the sensitivity quadrature over the control points,
-$\\delta y(T) = \\Phi(T)\\int_0^T \\Phi^{-1} b\\,\\delta M\\,dt$ (`jboom._zero_residual.residual_and_jacobian`), by the
+$\\delta y(T) = \\Phi(T)\\int_0^T \\Phi^{-1} b\\,\\delta M\\,dt$ (`jboom._problems.zero_residual.residual_and_jacobian`), by the
 same equal Dopri8 steps as the loss: the continuous sensitivity integrated to the simulation's
 accuracy, not the derivative of the discrete simulation itself, from which it differs by
 2e-10 to 9e-10 relative (c = 1e5 to 1e7, T = 1 s, 20 control points, against `jax.jacfwd`
@@ -41,7 +41,8 @@ import jax.numpy as jnp
 from .._criteria.constraints import residual_constraint
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import Manoeuvre, SplineSpace
-from .zero_residual import frame_end_forward, residual_and_jacobian
+from .._simulation.sensitivities import frame_end_forward
+from .zero_residual import residual_and_jacobian
 
 __all__ = ["residual_only", "residual_gauss_newton"]
 

@@ -24,11 +24,18 @@ $\\omega = \\sqrt{c l_2^2/J_2}$ (`jboom.residual_amplitude`).
 **Frame measures for criteria.** `frame_measures` integrates (2b) together with the running
 integrals $\\int (\\varphi - \\varphi_{eq}(\\alpha))^2 dt$ and $\\int F_1^2 dt$ as extra states (so the
 RMS values are as accurate as the ODE solution, not limited by a quadrature of an oscillating
-integrand), and saves $F_1$ on an even grid for the smooth maximum. It is differentiable in
-reverse mode through diffrax's default `RecursiveCheckpointAdjoint`.
+integrand), and saves $F_1$ on an even grid for the smooth maximum. For a `BoomMotion` its
+derivatives come from forward sensitivities (`jboom._simulation.integrate.integrate_sensitivities`):
+one integration of the state with its variational equations over the spline's control points
+gives the measures and their Jacobian, and a `jax.custom_jvp` rule hands that Jacobian to
+forward and reverse mode alike (no reverse pass through the solver's loop, a program that
+compiles in a few seconds). Derivatives with respect to the parameters or the duration
+(design sensitivities, implicit differentiation) take forward mode through the same solve.
 """
 
 from __future__ import annotations
+
+import functools
 
 import diffrax
 import equinox as eqx
@@ -46,129 +53,51 @@ from .._model.dynamics import (
     static_frame_angle,
 )
 from .._model.parameters import BoomParameters
+from .._motion import bspline as _bspline
 from .._motion.trajectory import BoomMotion, PiecewiseMotion
-from .duhamel import (
-    DEFAULT_PICARD_ITERATIONS,
-    MAX_PICARD_ITERATIONS,
-    frame_end_duhamel,
-    panels_for,
-    picard_iterations_for,
+from .duhamel import frame_end_duhamel, panels_for
+from .integrate import (
+    SOLVERS,
+    SimulationSettings,
+    diffrax_solver,
+    equal_step_settings,
+    equal_steps,
+    fixed_steps_for,
+    integrate,
+    integrate_sensitivities,
 )
-from .solver import UnrolledDopri8
 
 __all__ = [
+    "FRAME_INTEGRALS",
     "FRAME_STARTS",
+    "SOLVERS",
     "FrameMeasures",
     "Simulation",
     "SimulationSettings",
     "boom_torque_along",
+    "check_frame_start",
+    "diffrax_solver",
+    "equal_step_settings",
+    "equal_steps",
+    "fixed_steps_for",
+    "frame_field",
     "frame_initial_angle",
     "frame_measures",
-    "fixed_steps_for",
+    "frame_rates",
+    "integrate_frame",
     "simulate",
 ]
 
 FRAME_STARTS = ("zero", "equilibrium")
+#: The running integrals `frame_measures` can carry as extra states.
+FRAME_INTEGRALS = ("deflection", "rod_force")
 
 
-class SimulationSettings(eqx.Module):
-    """Numerical settings of `simulate` (static).
-
-    - `rtol`, `atol`: tolerances of the PID step-size controller.
-    - `max_steps`: step limit; reaching it is an error (`SimulationError`), never a silent
-      truncation.
-    - `solver`: `"dopri8"` (default: Dormand-Prince 8(7) with its stages unrolled,
-      `jboom._solver.UnrolledDopri8`, 3-10 times cheaper per step than diffrax's for the
-      frame's few states), `"dopri8-diffrax"` (`diffrax.Dopri8`, the same method to round-off,
-      whose program compiles faster: for a simulation that runs once), `"tsit5"` or
-      `"dopri5"`.
-    - `fixed_steps`: if set, integrate with this many equal steps instead of the adaptive
-      controller (`rtol`/`atol` then unused). Under `vmap` an adaptive controller makes every
-      lane take the slowest lane's steps; equal steps sized once for the whole batch (from its
-      fastest natural frequency) cost every lane the same, predictable amount.
-    - `solver="duhamel"` (with `fixed_steps`, which sizes its panels): no time stepping; the
-      frame's **end state** in boom mode by variation of constants with Picard iteration on
-      the gravity term (`jboom._duhamel`), a few vectorised array operations instead of
-      hundreds of sequential steps. It serves what needs only $(\\varphi(T),
-      \\dot\\varphi(T))$: the `residual` term of a `WeightedCriterion` (alone among the
-      simulated terms) and the zero-residual end condition's forward simulation; anything
-      that needs the frame's history (`simulate`, the other frame terms, cylinder mode)
-      raises `ParameterError`. `picard_iterations` (default 8) is its number of Picard
-      iterations (`jboom._duhamel.picard_iterations_for` sizes it from the parameters, as
-      `jboom optimize` and `jboom sweep` do); too few are reported as a failed simulation.
-    """
-
-    rtol: float = eqx.field(static=True, default=1e-10)
-    atol: float = eqx.field(static=True, default=1e-12)
-    max_steps: int = eqx.field(static=True, default=100_000)
-    solver: str = eqx.field(static=True, default="dopri8")
-    fixed_steps: int | None = eqx.field(static=True, default=None)
-    picard_iterations: int = eqx.field(static=True, default=DEFAULT_PICARD_ITERATIONS)
-
-    def __check_init__(self):
-        if self.solver not in SOLVERS:
-            raise ParameterError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}.")
-        if not (isinstance(self.picard_iterations, int) and self.picard_iterations >= 1):
-            raise ParameterError(
-                f"picard_iterations must be an integer >= 1, got {self.picard_iterations!r}."
-            )
-        if self.solver == "duhamel" and self.fixed_steps is None:
-            raise ParameterError(
-                "solver='duhamel' sizes its Gauss panels from fixed_steps: give "
-                "SimulationSettings(solver='duhamel', fixed_steps=N), e.g. "
-                "N = jboom.fixed_steps_for(params, T)."
-            )
-        if not (self.rtol > 0 and self.atol > 0):
-            raise ParameterError(f"rtol and atol must be positive, got {self.rtol}, {self.atol}.")
-        if not (isinstance(self.max_steps, int) and self.max_steps > 0):
-            raise ParameterError(f"max_steps must be a positive integer, got {self.max_steps!r}.")
-        if self.fixed_steps is not None and not (
-            isinstance(self.fixed_steps, int) and self.fixed_steps > 0
-        ):
-            raise ParameterError(
-                f"fixed_steps must be None or a positive integer, got {self.fixed_steps!r}."
-            )
-
-
-_SOLVERS = {
-    "dopri8": UnrolledDopri8,
-    "dopri8-diffrax": diffrax.Dopri8,
-    "tsit5": diffrax.Tsit5,
-    "dopri5": diffrax.Dopri5,
-}
-#: `SimulationSettings.solver`'s choices: diffrax's time-stepping solvers and `"duhamel"`.
-SOLVERS = (*_SOLVERS, "duhamel")
-
-
-def diffrax_solver(settings: SimulationSettings):
-    """The diffrax solver of `settings`; `ParameterError` for `"duhamel"`, which has no time
-    history to give."""
-    if settings.solver == "duhamel":
-        raise ParameterError(
-            "solver='duhamel' gives only the frame's end state in boom mode (the 'residual' "
-            "term alone, the zero-residual end condition); this simulation needs the frame's "
-            "history: use a time-stepping solver, e.g. SimulationSettings(solver='dopri8')."
-        )
-    return _SOLVERS[settings.solver]()
-
-
-def equal_step_settings(params: BoomParameters, duration, fixed_steps: int, solver: str):
-    """`SimulationSettings` with `fixed_steps` and `solver` for the frame of `params` over
-    `duration` (concrete values, e.g. a whole batch): for `"duhamel"` with the Picard
-    iterations of `jboom._duhamel.picard_iterations_for`, or `ParameterError` where the base
-    is too soft for them."""
-    if solver != "duhamel":
-        return SimulationSettings(fixed_steps=fixed_steps, solver=solver)
-    iterations = picard_iterations_for(params, duration)
-    if iterations > MAX_PICARD_ITERATIONS:
-        stiffness = float(np.min(np.asarray(params.stiffness)))
-        raise ParameterError(
-            f"frame_solver 'duhamel': the frame's gravity term is too strong against the "
-            f"spring at stiffness {stiffness:g} N/m over {float(np.max(duration)):g} s for its "
-            f"Picard iteration (more than {MAX_PICARD_ITERATIONS} iterations): use "
-            "frame_solver 'dopri8'."
-        )
-    return SimulationSettings(fixed_steps=fixed_steps, solver=solver, picard_iterations=iterations)
+def check_frame_start(frame_start: str) -> str:
+    """`frame_start` if it is one of `FRAME_STARTS`, else `ParameterError`."""
+    if frame_start not in FRAME_STARTS:
+        raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
+    return frame_start
 
 
 def frame_end_state(params: BoomParameters, motion, phi_start, settings: SimulationSettings):
@@ -208,31 +137,22 @@ class Simulation(eqx.Module):
 
 def frame_initial_angle(params: BoomParameters, alpha_start, frame_start: str):
     """$\\varphi(0)$ for `frame_start` `"zero"` ($\\varphi_0$) or `"equilibrium"`."""
-    if frame_start == "zero":
+    if check_frame_start(frame_start) == "zero":
         return params.frame_rest_angle * jnp.ones_like(jnp.asarray(alpha_start, dtype=float))
-    if frame_start == "equilibrium":
-        return static_frame_angle(params, alpha_start)
-    raise ParameterError(f"frame_start must be one of {FRAME_STARTS}, got {frame_start!r}.")
+    return static_frame_angle(params, alpha_start)
 
 
-def fixed_steps_for(params: BoomParameters, duration, steps_per_period: int = 20) -> int:
-    """A number of equal steps for `SimulationSettings(fixed_steps=...)` that resolves the
-    frame's oscillation over `duration` (s): `steps_per_period` per period of
-    $\\omega = \\sqrt{c l_2^2/J_2}$ (concrete values; at least 50). With Dopri8, 20 steps per
-    period give the frame criteria to about 1e-10 relative (measured against rtol 1e-12 for the
-    paper's case, T = 1 s and 3 s), and a loss that is a smooth function of the motion, which
-    the optimiser needs (an adaptive step controller makes the loss piecewise smooth at the
-    level of its tolerance)."""
-    params = jax.tree.map(np.asarray, params)  # NumPy: no eager JAX operations to compile
-    omega = float(np.max(np.sqrt(params.frame_spring_stiffness / params.frame_inertia)))
-    periods = float(np.max(duration)) * omega / (2 * np.pi)
-    return max(50, int(np.ceil(steps_per_period * periods)))
+def frame_rates(params: BoomParameters, phi, phi_dot, torque):
+    """$(\\dot\\varphi, \\ddot\\varphi)$ of (2b) driven by the torque $M$: the frame's vector
+    field, the one every simulation of the frame uses."""
+    return phi_dot, frame_acceleration(params, phi, torque)
 
 
-def _frame_vector_field(torque_fn):
+def frame_field(torque_fn):
+    """The vector field `field(t, (phi, phi_dot), params)` of (2b) driven by `torque_fn(t)`."""
+
     def field(t, y, params):
-        phi, phi_dot = y
-        return phi_dot, frame_acceleration(params, phi, torque_fn(t))
+        return frame_rates(params, *y, torque_fn(t))
 
     return field
 
@@ -250,30 +170,7 @@ def integrate_frame(
 
     Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
     """
-    return _diffeqsolve(_frame_vector_field(torque_fn), y0, t0, t1, ts, params, settings)
-
-
-def _diffeqsolve(field, y0, t0, t1, ts, params, settings: SimulationSettings):
-    """diffrax's `diffeqsolve` with `settings`, saving at `ts` (`None`: at `t1` only)."""
-    if settings.fixed_steps is None:
-        controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
-        dt0, max_steps = None, settings.max_steps
-    else:
-        controller = diffrax.ConstantStepSize()
-        dt0, max_steps = (t1 - t0) / settings.fixed_steps, settings.fixed_steps + 1
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        diffrax_solver(settings),
-        t0=t0,
-        t1=t1,
-        dt0=dt0,
-        y0=y0,
-        args=params,
-        saveat=diffrax.SaveAt(t1=True) if ts is None else diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller,
-        max_steps=max_steps,
-        throw=False,
-    )
+    return integrate(frame_field(torque_fn), y0, t0, t1, settings, args=params, ts=ts)
 
 
 def _stage_evaluator(motion):
@@ -392,6 +289,159 @@ class FrameMeasures(eqx.Module):
     succeeded: jax.Array
 
 
+class _MeasureSpec(eqx.Module):
+    """What `frame_measures` integrates and saves (static, hashable)."""
+
+    degree: int = eqx.field(static=True)
+    frame_start: str = eqx.field(static=True)
+    n_grid: int = eqx.field(static=True)
+    settings: SimulationSettings = eqx.field(static=True)
+    iterations: int = eqx.field(static=True)
+    integrals: tuple = eqx.field(static=True)
+
+
+def _measure_field(spec: _MeasureSpec, params: BoomParameters, duration):
+    """The vector field of (2b) with the running integrals of `spec.integrals`, as a function
+    of the motion's stage evaluator `curve` (its parameters for the sensitivities)."""
+
+    def field(t, y, curve):
+        phi, phi_dot = y[0], y[1]
+        alpha, alpha_ddot = _angle_and_acceleration(curve, t)
+        torque = boom_torque(params, alpha, alpha_ddot)
+        rates = list(frame_rates(params, phi, phi_dot, torque))
+        for name in spec.integrals:
+            if name == "deflection":
+                eq = static_frame_angle(params, alpha, iterations=spec.iterations)
+                rates.append((phi - eq) ** 2 / duration)
+            else:
+                rates.append(rod_force(params, torque, alpha - phi) ** 2 / duration)
+        return tuple(rates)
+
+    return field
+
+
+def _measure_initial(spec: _MeasureSpec, params: BoomParameters):
+    def initial(curve):
+        phi_start = frame_initial_angle(params, curve(0.0), spec.frame_start)
+        zero = jnp.zeros_like(phi_start)
+        return (phi_start, zero, *(zero for _ in spec.integrals))
+
+    return initial
+
+
+def _measure_outputs(ys, ok):
+    """(phi on the grid, phi_dot at T, the integrals at T, success as 1.0/0.0)."""
+    phi, phi_dot, *integrals = ys
+    if integrals:
+        values = jnp.stack([q[-1] for q in integrals])
+    else:
+        values = jnp.zeros((0, *phi.shape[1:]), phi.dtype)
+    return phi, phi_dot[-1], values, jnp.where(ok, 1.0, 0.0).astype(phi.dtype)
+
+
+def _grid(spec: _MeasureSpec, duration):
+    """The even grid of `spec.n_grid` times, or `None` for its two ends (saved without
+    interpolation)."""
+    return None if spec.n_grid == 2 else jnp.linspace(0.0, 1.0, spec.n_grid) * duration
+
+
+def _measures_plain(spec: _MeasureSpec, motion, params, forward: bool):
+    """The measures' simulation without sensitivities (any motion), by the same looped solver
+    as the sensitivities (the same values as their integration, and a small program)."""
+    duration = motion.duration
+    curve = _stage_evaluator(motion)
+    field = _measure_field(spec, params, duration)
+    y0 = _measure_initial(spec, params)(curve)
+    # the end state alone (two states) stays on the settings' solver: small either way
+    looped = bool(spec.integrals) or spec.n_grid > 2
+    sol = integrate(
+        field,
+        y0,
+        0.0,
+        duration,
+        spec.settings,
+        args=curve,
+        ts=_grid(spec, duration),
+        forward=forward,
+        looped=looped,
+        save_start=True,
+    )
+    return _measure_outputs(sol.ys, sol.result == diffrax.RESULTS.successful)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _measures_of_spline(spec: _MeasureSpec, coefficients, duration, params):
+    """`_measures_plain` of the spline with these control points, with derivatives from the
+    forward sensitivities over the control points (the rule below)."""
+    motion = BoomMotion(coefficients, duration, spec.degree)
+    return _measures_plain(spec, motion, params, forward=True)
+
+
+def _instantiate(tangent, primal):
+    if isinstance(tangent, jax.custom_derivatives.SymbolicZero):
+        return jnp.zeros_like(primal)
+    return tangent
+
+
+def _measures_of_spline_jvp(spec: _MeasureSpec, primals, tangents):
+    coefficients, duration, params = primals
+    d_coefficients, d_duration, d_params = tangents
+    motion = BoomMotion(coefficients, duration, spec.degree)
+    curve = motion.piecewise()
+    # every control point a direction: the Taylor form is linear in the control points
+    matrix = jnp.asarray(_bspline.taylor_matrix(motion.n_control, motion.degree))
+    directions = PiecewiseMotion(
+        jnp.moveaxis(matrix, -1, 0).astype(coefficients.dtype),
+        jnp.zeros((motion.n_control,), jnp.result_type(duration)),
+    )
+    sol = integrate_sensitivities(
+        _measure_field(spec, params, duration),
+        _measure_initial(spec, params),
+        curve,
+        directions,
+        0.0,
+        duration,
+        spec.settings,
+        ts=_grid(spec, duration),
+        save_start=True,
+    )
+    (y, s), ok = sol.ys, sol.result == diffrax.RESULTS.successful
+    outputs = _measure_outputs(y, ok)
+    jacobian = _measure_outputs(s, ok)[:3]  # each with the control points' axis last but one
+    zero = isinstance(d_coefficients, jax.custom_derivatives.SymbolicZero)
+    dc = jnp.zeros_like(coefficients) if zero else d_coefficients
+    phi_j, phi_dot_j, values_j = jacobian
+    tangent = (
+        jnp.einsum("tj,j->t", phi_j, dc),
+        phi_dot_j @ dc,
+        jnp.einsum("...j,j->...", values_j, dc),
+        jnp.zeros_like(outputs[3]),
+    )
+    others = jax.tree.leaves(
+        (d_duration, d_params), is_leaf=lambda x: isinstance(x, jax.custom_derivatives.SymbolicZero)
+    )
+    if not all(isinstance(x, jax.custom_derivatives.SymbolicZero) for x in others):
+        # a design sensitivity: forward mode through the same simulation
+        d_duration = _instantiate(d_duration, duration)
+        d_params = jax.tree.map(
+            _instantiate,
+            d_params,
+            params,
+            is_leaf=lambda x: isinstance(x, jax.custom_derivatives.SymbolicZero),
+        )
+
+        def of_design(duration, params):
+            motion = BoomMotion(coefficients, duration, spec.degree)
+            return _measures_plain(spec, motion, params, forward=True)
+
+        _, extra = jax.jvp(of_design, (duration, params), (d_duration, d_params))
+        tangent = jax.tree.map(jnp.add, tangent, extra)
+    return outputs, tangent
+
+
+_measures_of_spline.defjvp(_measures_of_spline_jvp, symbolic_zeros=True)
+
+
 def frame_measures(
     params: BoomParameters,
     motion: BoomMotion,
@@ -401,10 +451,17 @@ def frame_measures(
     settings: SimulationSettings = SimulationSettings(),
     equilibrium_iterations: int = 8,
     end_only: bool = False,
+    integrals: tuple[str, ...] = FRAME_INTEGRALS,
 ) -> FrameMeasures:
     """Integrate (2b) with the running integrals of $(\\varphi - \\varphi_{eq}(\\alpha))^2$ and
-    $F_1^2$ as two more states (see the module's docstring). Not jitted (it is called inside
-    the optimiser's loss); differentiable in reverse mode.
+    $F_1^2$ as more states (see the module's docstring). Not jitted (it is called inside
+    the optimiser's loss). Differentiable in forward and reverse mode: for a `BoomMotion` by
+    forward sensitivities over its control points (one integration gives the whole Jacobian),
+    for any other motion through diffrax's `RecursiveCheckpointAdjoint`.
+
+    `integrals`: which running integrals to carry (`FRAME_INTEGRALS`; those left out are
+    NaN): fewer states where a criterion needs fewer. `n_grid`: times of the even grid that
+    `rod_force` is saved on (at least 2).
 
     `end_only`: integrate $(\\varphi, \\dot\\varphi)$ alone and save only the end state, for
     a criterion that needs nothing else (the residual vibration): about 10 times cheaper. The
@@ -415,17 +472,16 @@ def frame_measures(
     whose error is of order $(m_2 g\\,\\mathrm{arm}/c l_2^2)^2$: 8 is round-off for every
     admissible stiffness that is not close to the stability limit).
     """
+    check_frame_start(frame_start)
+    unknown = sorted(set(integrals) - set(FRAME_INTEGRALS))
+    if unknown:
+        raise ParameterError(f"unknown integral(s) {unknown}; valid are {FRAME_INTEGRALS}.")
+    if not (isinstance(n_grid, int) and n_grid >= 2):
+        raise ParameterError(f"n_grid must be an integer >= 2, got {n_grid!r}.")
     duration = motion.duration
-    if end_only:
+    if end_only and settings.solver == "duhamel":
         phi_start = frame_initial_angle(params, motion(0.0), frame_start)
-        if settings.solver == "duhamel":
-            phi_end, phi_dot_end, succeeded = frame_end_state(params, motion, phi_start, settings)
-        else:
-            field = _frame_vector_field(boom_torque_along(params, motion))
-            y0 = (phi_start, jnp.zeros_like(phi_start))
-            sol = _diffeqsolve(field, y0, 0.0, duration, None, params, settings)
-            phi_end, phi_dot_end = sol.ys[0][-1], sol.ys[1][-1]
-            succeeded = sol.result == diffrax.RESULTS.successful
+        phi_end, phi_dot_end, succeeded = frame_end_state(params, motion, phi_start, settings)
         nan = jnp.full_like(phi_start, jnp.nan)
         return FrameMeasures(
             phi_end=phi_end,
@@ -435,35 +491,35 @@ def frame_measures(
             rod_force=jnp.zeros((0,), phi_start.dtype),
             succeeded=succeeded,
         )
-    curve = _stage_evaluator(motion)
-
-    def field(t, y, params):
-        phi, phi_dot, _, _ = y
-        alpha, alpha_ddot = _angle_and_acceleration(curve, t)
-        torque = boom_torque(params, alpha, alpha_ddot)
-        deflection = phi - static_frame_angle(params, alpha, iterations=equilibrium_iterations)
-        force = rod_force(params, torque, alpha - phi)
-        return (
-            phi_dot,
-            frame_acceleration(params, phi, torque),
-            deflection**2 / duration,
-            force**2 / duration,
-        )
-
+    if end_only:
+        integrals, n_grid = (), 2
+    kept = tuple(name for name in FRAME_INTEGRALS if name in integrals)
+    spec = _MeasureSpec(
+        degree=getattr(motion, "degree", 0),
+        frame_start=frame_start,
+        n_grid=n_grid,
+        settings=settings,
+        iterations=equilibrium_iterations,
+        integrals=kept,
+    )
+    if isinstance(motion, BoomMotion):
+        outputs = _measures_of_spline(spec, motion.coefficients, duration, params)
+    else:
+        outputs = _measures_plain(spec, motion, params, forward=False)
+    phi, phi_dot_end, values, ok = outputs
+    squares = dict(zip(kept, values, strict=True))
+    nan = jnp.full_like(phi_dot_end, jnp.nan)
     ts = jnp.linspace(0.0, 1.0, n_grid) * duration
-    phi_start = frame_initial_angle(params, motion(0.0), frame_start)
-    zero = jnp.zeros_like(phi_start)
-    sol = _diffeqsolve(field, (phi_start, zero, zero, zero), 0.0, duration, ts, params, settings)
-    phi, phi_dot, deflection, force = sol.ys
     alpha = motion(ts, 0)
     torque = boom_torque(params, alpha, motion(ts, 2))
+    force = rod_force(params, torque, alpha - phi)
     return FrameMeasures(
         phi_end=phi[-1],
-        phi_dot_end=phi_dot[-1],
-        mean_square_deflection=deflection[-1],
-        mean_square_rod_force=force[-1],
-        rod_force=rod_force(params, torque, alpha - phi),
-        succeeded=sol.result == diffrax.RESULTS.successful,
+        phi_dot_end=phi_dot_end,
+        mean_square_deflection=squares.get("deflection", nan),
+        mean_square_rod_force=squares.get("rod_force", nan),
+        rod_force=force[:0] if end_only else force,
+        succeeded=ok > 0.5,
     )
 
 

@@ -61,7 +61,6 @@ from .._errors import ParameterError
 from .._model.dynamics import (
     boom_torque,
     cylinder_length,
-    frame_acceleration,
     frame_natural_frequency,
     rod_force,
     static_frame_angle,
@@ -70,8 +69,13 @@ from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
 from .._optim.minimise import MinimiseSettings, Status
 from .._problems.boom import solve_motion
-from .._simulation.frame import FRAME_STARTS, boom_torque_along, frame_initial_angle
-from .._simulation.solver import UnrolledDopri8
+from .._simulation.frame import (
+    boom_torque_along,
+    check_frame_start,
+    frame_field,
+    frame_initial_angle,
+)
+from .._simulation.integrate import SimulationSettings, equal_steps, integrate
 
 __all__ = [
     "FrameSettings",
@@ -100,6 +104,8 @@ class FrameSettings(eqx.Module):
     - `frame_start`: `"zero"` (the paper's $\\varphi(0) = \\varphi_0$) or `"equilibrium"`.
     - `n_save`: if positive, also return $\\alpha$, $\\varphi$ and $M$ at `n_save` equally
       spaced times (trajectories); 0 returns none.
+
+    `simulation` is the integration as a `jboom.SimulationSettings` (per-lane equal steps).
     """
 
     steps_per_period: int = eqx.field(static=True, default=16)
@@ -118,10 +124,18 @@ class FrameSettings(eqx.Module):
             raise ParameterError(f"n_grid must be >= 2, got {self.n_grid}.")
         if isinstance(self.n_save, bool) or not isinstance(self.n_save, int) or self.n_save < 0:
             raise ParameterError(f"n_save must be an integer >= 0, got {self.n_save!r}.")
-        if self.frame_start not in FRAME_STARTS:
-            raise ParameterError(
-                f"frame_start must be one of {FRAME_STARTS}, got {self.frame_start!r}."
-            )
+        check_frame_start(self.frame_start)
+
+    @property
+    def simulation(self) -> SimulationSettings:
+        """The frame response's `SimulationSettings`: unrolled Dopri8, each lane its own
+        number of equal steps (`jboom.equal_steps`), buffers of `max_steps`."""
+        return SimulationSettings(
+            solver="dopri8",
+            steps_per_period=self.steps_per_period,
+            min_steps=self.min_steps,
+            max_steps=self.max_steps,
+        )
 
 
 class PointResult(eqx.Module):
@@ -168,10 +182,9 @@ class PointResult(eqx.Module):
 
 def frame_steps(params: BoomParameters, duration, settings: FrameSettings = FrameSettings()):
     """Equal steps for the frame's response: `steps_per_period` per period of
-    $\\omega = \\sqrt{c l_2^2/J_2}$ over `duration`, at least `min_steps` (elementwise)."""
-    periods = frame_natural_frequency(params) * jnp.asarray(duration) / (2 * jnp.pi)
-    n = jnp.ceil(settings.steps_per_period * periods)
-    return jnp.maximum(n, settings.min_steps).astype(int)
+    $\\omega = \\sqrt{c l_2^2/J_2}$ over `duration`, at least `min_steps` (elementwise;
+    `jboom.equal_steps` with the settings' rule)."""
+    return equal_steps(params, duration, settings.steps_per_period, settings.min_steps)
 
 
 def _trapezoid_mean(values, t):
@@ -210,29 +223,20 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
     every step and on an equally spaced grid."""
     duration = motion.duration
     n_steps = frame_steps(params, duration, settings)
-
-    torque = boom_torque_along(params, motion)
-
-    def field(t, y, args):
-        phi, phi_dot = y
-        return phi_dot, frame_acceleration(params, phi, torque(t))
-
+    field = frame_field(boom_torque_along(params, motion))
     phi_start = frame_initial_angle(params, motion(0.0), settings.frame_start)
     grid = jnp.linspace(0.0, 1.0, settings.n_grid) * duration
-    saveat = diffrax.SaveAt(
-        subs=[diffrax.SubSaveAt(t0=True, steps=True), diffrax.SubSaveAt(ts=grid)]
-    )
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        UnrolledDopri8(),
-        t0=0.0,
-        t1=duration,
-        dt0=duration / n_steps,
-        y0=(phi_start, jnp.zeros_like(phi_start)),
-        saveat=saveat,
-        stepsize_controller=diffrax.ConstantStepSize(),
-        max_steps=settings.max_steps + 2,  # round-off may add one sliver of a step at t1
-        throw=False,
+    y0 = (phi_start, jnp.zeros_like(phi_start))
+    sol = integrate(
+        field,
+        y0,
+        0.0,
+        duration,
+        settings.simulation,
+        args=params,
+        ts=grid,
+        steps=True,
+        n_steps=n_steps,
     )
     (t_s, t_g), ((phi_s, phi_dot_s), (phi_g, phi_dot_g)) = sol.ts, sol.ys
     # the step buffers are padded past the last step: repeat the last step there, so that the

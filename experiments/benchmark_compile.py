@@ -17,8 +17,11 @@ Compile time is the wall time of tracing, lowering and compiling (`jit(...).lowe
 uses only names that exist in jboom before and after its simulation's reorganisation, so the
 same file times an older checkout:
 
-    python experiments/benchmark_compile.py [--repeats 5] [--out FILE]
+    python experiments/benchmark_compile.py [--repeats 5] [--out FILE] [--against CHECKOUT]
     PYTHONPATH=/path/to/other/checkout python experiments/benchmark_compile.py --out FILE
+
+`--against CHECKOUT` runs every measurement in that checkout too, right after this one's (the
+two side by side under the same load), and reports the ratios.
 
 SMOKE=1 shrinks it (two terms, 4 lanes, one repeat) for the tests.
 """
@@ -139,8 +142,10 @@ def measure(term: str, part: str, repeats: int, lanes: int) -> dict:
     }
 
 
-def _in_fresh_process(term, part, repeats, lanes) -> dict:
+def _in_fresh_process(term, part, repeats, lanes, pythonpath=None) -> dict:
     env = dict(os.environ, JBOOM_NO_CACHE="1")
+    if pythonpath is not None:
+        env["PYTHONPATH"] = pythonpath
     command = [sys.executable, __file__, "--one", term, part, "--repeats", str(repeats)]
     command += ["--lanes", str(lanes)]
     done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
@@ -160,6 +165,11 @@ def main(argv=None):
         "--batch-terms", default="torque,residual", help="Terms of the batched program."
     )
     parser.add_argument(
+        "--against",
+        help="Another checkout (its root): every measurement also runs there, right after "
+        "this one, and the report gives the ratios.",
+    )
+    parser.add_argument(
         "--out", type=Path, default=Path("experiments/results/benchmark_compile.json")
     )
     args = parser.parse_args(argv)
@@ -171,12 +181,23 @@ def main(argv=None):
         for part in args.parts.split(","):
             if part == "batch" and term not in args.batch_terms.split(","):
                 continue
-            rows.append(_in_fresh_process(term, part, args.repeats, args.lanes))
-            row = rows[-1]
+            row = _in_fresh_process(term, part, args.repeats, args.lanes)
+            if args.against:
+                other = _in_fresh_process(term, part, args.repeats, args.lanes, args.against)
+                row["against"] = other
+                row["compile_ratio"] = row["compile_seconds"] / other["compile_seconds"]
+                row["run_ratio"] = row["run_seconds"] / other["run_seconds"]
+            rows.append(row)
             print(
                 f"{term:15s} {part:15s} compile {row['compile_seconds']:7.2f} s "
                 f"(trace and lower {row['trace_and_lower_seconds']:6.2f} s)  "
-                f"run {1e3 * row['run_seconds']:9.2f} ms",
+                f"run {1e3 * row['run_seconds']:9.2f} ms"
+                + (
+                    f"   against: compile {row['against']['compile_seconds']:7.2f} s, run "
+                    f"{1e3 * row['against']['run_seconds']:9.2f} ms"
+                    if args.against
+                    else ""
+                ),
                 file=sys.stderr,
                 flush=True,
             )
@@ -191,6 +212,7 @@ def main(argv=None):
         "lanes": args.lanes,
         "repeats": args.repeats,
         "smoke": SMOKE,
+        "against": args.against,
         "rows": rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -30,12 +30,12 @@ _EXPORTS = {
     "residual_amplitude": "_criteria.criteria",
     "torque_rate": "_criteria.criteria",
     "CylinderResult": "_problems.cylinder",
-    "CylinderSimulation": "_problems.cylinder",
+    "CylinderSimulation": "_simulation.cylinder",
     "cylinder_end_angles": "_problems.cylinder",
     "evaluate_cylinder_motion": "_problems.cylinder",
-    "held_frame_angle": "_problems.cylinder",
+    "held_frame_angle": "_simulation.cylinder",
     "optimise_cylinder_motion": "_problems.cylinder",
-    "simulate_cylinder": "_problems.cylinder",
+    "simulate_cylinder": "_simulation.cylinder",
     "boom_torque": "_model.dynamics",
     "check_geometry": "_model.dynamics",
     "cylinder_length": "_model.dynamics",
@@ -72,6 +72,7 @@ _EXPORTS = {
     "Simulation": "_simulation.frame",
     "SimulationSettings": "_simulation.frame",
     "check_simulation": "_simulation.frame",
+    "equal_steps": "_simulation.integrate",
     "fixed_steps_for": "_simulation.frame",
     "frame_initial_angle": "_simulation.frame",
     "frame_measures": "_simulation.frame",
@@ -162,12 +163,12 @@ if TYPE_CHECKING:
     from ._problems.boom import solve_constrained_motion as solve_constrained_motion
     from ._problems.boom import solve_motion as solve_motion
     from ._problems.cylinder import CylinderResult as CylinderResult
-    from ._problems.cylinder import CylinderSimulation as CylinderSimulation
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
-    from ._problems.cylinder import held_frame_angle as held_frame_angle
     from ._problems.cylinder import optimise_cylinder_motion as optimise_cylinder_motion
-    from ._problems.cylinder import simulate_cylinder as simulate_cylinder
+    from ._simulation.cylinder import CylinderSimulation as CylinderSimulation
+    from ._simulation.cylinder import held_frame_angle as held_frame_angle
+    from ._simulation.cylinder import simulate_cylinder as simulate_cylinder
     from ._simulation.frame import FRAME_STARTS as FRAME_STARTS
     from ._simulation.frame import FrameMeasures as FrameMeasures
     from ._simulation.frame import Simulation as Simulation
@@ -178,6 +179,7 @@ if TYPE_CHECKING:
     from ._simulation.frame import frame_measures as frame_measures
     from ._simulation.frame import integrate_frame as integrate_frame
     from ._simulation.frame import simulate as simulate
+    from ._simulation.integrate import equal_steps as equal_steps
     from ._studies.batch import FrameSettings as FrameSettings
     from ._studies.batch import PointResult as PointResult
     from ._studies.batch import broadcast_batch as broadcast_batch

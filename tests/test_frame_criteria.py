@@ -93,8 +93,9 @@ def test_frame_terms_match_scipy(frame_start):
 
 
 def test_frame_term_gradients_match_finite_differences():
-    """Reverse mode through diffrax (equal steps, so the loss is a smooth function of the
-    control points) against central differences, for every simulated term."""
+    """Reverse mode (the transposed rule of the forward sensitivities; equal steps, so the loss
+    is a smooth function of the control points) against central differences, for every
+    simulated term; forward mode gives the same Jacobian."""
     free, _ = _motion()
     manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
     criterion = WeightedCriterion(dict.fromkeys(FRAME_TERMS, 1.0), simulation=FIXED)
@@ -105,6 +106,8 @@ def test_frame_term_gradients_match_finite_differences():
         return jnp.stack([terms[name] for name in FRAME_TERMS])
 
     jacobian = np.asarray(jax.jit(jax.jacrev(squares))(free))
+    forward = np.asarray(jax.jit(jax.jacfwd(squares))(free))
+    np.testing.assert_allclose(forward, jacobian, rtol=1e-12, atol=1e-12 * np.abs(jacobian).max())
     rng = np.random.default_rng(1)
     h = 1e-5
     for _ in range(2):
@@ -113,6 +116,45 @@ def test_frame_term_gradients_match_finite_differences():
         for i, name in enumerate(FRAME_TERMS):
             scale = np.linalg.norm(jacobian[i])
             assert jacobian[i] @ v == pytest.approx(fd[i], rel=1e-6, abs=1e-9 * scale), name
+
+
+def test_frame_term_design_derivative_matches_finite_differences():
+    """The frame terms' derivative with respect to the stiffness (a design sensitivity: forward
+    mode through the same simulation) against central differences."""
+    _, motion = _motion()
+    criterion = WeightedCriterion(dict.fromkeys(FRAME_TERMS, 1.0), simulation=FIXED)
+
+    @jax.jit
+    def squares(stiffness):
+        terms = criterion.normalised_squares(jboom.BoomParameters(stiffness=stiffness), motion)
+        return jnp.stack([terms[name] for name in FRAME_TERMS])
+
+    c, h = 5e5, 5e5 * 1e-5
+    derivative = np.asarray(jax.jit(jax.jacfwd(squares))(c))
+    fd = (np.asarray(squares(c + h)) - np.asarray(squares(c - h))) / (2 * h)
+    np.testing.assert_allclose(derivative, fd, rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_optimum_of_a_frame_term_has_its_implicit_derivative():
+    """d x*/d c of an optimum with a frame term (implicit function theorem through the forward
+    sensitivities) against central differences of re-solved optima."""
+    space = jboom.SplineSpace(n_control=8)
+    manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
+    criterion = WeightedCriterion({"torque": 1.0, "deflection": 1.0}, simulation=FIXED)
+    settings = jboom.MinimiseSettings(gtol=1e-12, max_iterations=400)
+
+    @jax.jit
+    def optimum(stiffness):
+        params = jboom.BoomParameters(stiffness=stiffness)
+        result = jboom.solve_motion(params, manoeuvre, space, criterion, settings)
+        return result.motion.coefficients
+
+    c, h = 5e5, 5e5 * 1e-4
+    derivative = np.asarray(jax.jit(jax.jacfwd(optimum))(c))
+    fd = (np.asarray(optimum(c + h)) - np.asarray(optimum(c - h))) / (2 * h)
+    assert np.abs(derivative).max() > 0
+    np.testing.assert_allclose(derivative, fd, rtol=0, atol=1e-4 * np.abs(fd).max())
 
 
 def test_closed_form_residual_amplitude_matches_simulated_hold():
@@ -136,7 +178,7 @@ def test_closed_form_residual_amplitude_matches_simulated_hold():
     np.testing.assert_allclose(np.asarray(sim.torque)[n_save:], S * math.cos(AT), rtol=1e-12)
 
 
-@pytest.mark.slow  # about 55 s, mostly compiling L-BFGS with the simulation in its loss
+@pytest.mark.slow
 def test_residual_penalty_drives_the_residual_vibration_down():
     """Weighting the residual amplitude removes the vibration left after the optimum of the
     RMS torque at almost no cost in RMS torque (L-BFGS through the simulation)."""

@@ -345,6 +345,13 @@ def _grid(spec: _MeasureSpec, duration):
     return None if spec.n_grid == 2 else jnp.linspace(0.0, 1.0, spec.n_grid) * duration
 
 
+def _looped(spec: _MeasureSpec) -> bool:
+    """Whether the plain simulation runs the stages in a loop: yes with running integrals or
+    a grid (a larger field), no for the end state alone (two states, small unrolled). The
+    sensitivities always do: unrolled, their variational field compiles for many seconds."""
+    return bool(spec.integrals) or spec.n_grid > 2
+
+
 def _measures_plain(spec: _MeasureSpec, motion, params, forward: bool):
     """The measures' simulation without sensitivities (any motion), by the same looped solver
     as the sensitivities (the same values as their integration, and a small program)."""
@@ -352,8 +359,6 @@ def _measures_plain(spec: _MeasureSpec, motion, params, forward: bool):
     curve = _stage_evaluator(motion)
     field = _measure_field(spec, params, duration)
     y0 = _measure_initial(spec, params)(curve)
-    # the end state alone (two states) stays on the settings' solver: small either way
-    looped = bool(spec.integrals) or spec.n_grid > 2
     sol = integrate(
         field,
         y0,
@@ -363,7 +368,7 @@ def _measures_plain(spec: _MeasureSpec, motion, params, forward: bool):
         args=curve,
         ts=_grid(spec, duration),
         forward=forward,
-        looped=looped,
+        looped=_looped(spec),
         save_start=True,
     )
     return _measure_outputs(sol.ys, sol.result == diffrax.RESULTS.successful)

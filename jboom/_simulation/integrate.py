@@ -59,8 +59,8 @@ class SimulationSettings(eqx.Module):
       the frame's few states), `"dopri8-diffrax"` (`diffrax.Dopri8`, the same method to
       round-off, whose program compiles faster: for a simulation that runs once), `"tsit5"`
       or `"dopri5"`. Sensitivity integrations (`integrate_sensitivities`) run `"dopri8"` as
-      `diffrax.Dopri8`: its stages in a loop trace the variational field once, where the
-      unrolled stages would compile it fourteen times.
+      `diffrax.Dopri8` by default (`looped`): its stages in a loop trace the variational
+      field once, where the unrolled stages would compile it fourteen times.
     - `fixed_steps`: if set, integrate with this many equal steps instead of the adaptive
       controller (`rtol`/`atol` then unused). Under `vmap` an adaptive controller makes every
       lane take the slowest lane's steps; equal steps sized once for the whole batch (from its
@@ -289,6 +289,7 @@ def integrate_sensitivities(
     *,
     ts=None,
     save_start: bool = False,
+    looped: bool = True,
 ):
     """$y$ and its derivatives $s_j = \\partial y/\\partial\\theta\\, e_j$ along `directions`
     from one integration of $y$ with its variational equations (see the module's docstring).
@@ -298,7 +299,7 @@ def integrate_sensitivities(
     - `initial(theta)`: the initial state $y_0(\\theta)$.
     - `directions`: a pytree like `theta` whose leaves carry one leading axis of the
       directions $e_j$ (e.g. the identity over the control points).
-    - `settings`, `ts`, `save_start`: as for `integrate` (equal steps from `settings.fixed_steps` or the
+    - `settings`, `ts`, `save_start`, `looped`: as for `integrate` (equal steps from `settings.fixed_steps` or the
       adaptive controller on $y$ alone).
 
     **Returns:** diffrax's `Solution` whose `ys` is the pair `(y, s)`; the leaves of `s` carry
@@ -324,7 +325,7 @@ def integrate_sensitivities(
         settings,
         ts=ts,
         forward=True,
-        looped=True,
+        looped=looped,
         norm=_rms_norm_of_state,
         save_start=save_start,
     )

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from .._errors import ParameterError
-from .._model.dynamics import boom_torque, frame_acceleration
+from .._model.dynamics import boom_torque
 from .._model.parameters import BoomParameters
 from .._motion import bspline as _bspline
 from .._motion.trajectory import BoomMotion, SplineSpace
@@ -76,6 +76,14 @@ def frame_end_forward(
     return sol.ys[0][-1], sol.ys[1][-1], sol.result == diffrax.RESULTS.successful
 
 
+def _acceleration_slopes(params: BoomParameters, phi):
+    """$(\\partial a/\\partial\\varphi, \\partial a/\\partial M)$ of the frame's acceleration
+    $a = (-M - w\\cos\\varphi - k(\\varphi - \\varphi_0))/J_2$ (2b), in closed form."""
+    inertia = params.frame_inertia
+    slope = (params.frame_gravity_moment * jnp.sin(phi) - params.frame_spring_stiffness) / inertia
+    return slope, -jnp.ones_like(phi) / inertia
+
+
 def _transition_solve(free, params, manoeuvre, space, frame_start, settings, order):
     """(phi, phi_dot) at the Gauss nodes and at T, the transition matrix Phi(t, 0) there, and
     the nodes and weights."""
@@ -83,12 +91,11 @@ def _transition_solve(free, params, manoeuvre, space, frame_start, settings, ord
     duration = manoeuvre.duration
     nodes, weights, _ = motion.on_quadrature(order, max_derivative=0)
     torque_of = boom_torque_along(params, motion)
-    slope = jax.grad(frame_acceleration, argnums=1)
 
     def field(t, y, args):
         phi, phi_dot, transition = y
         torque = torque_of(t)
-        s = slope(params, phi, torque)
+        s, _ = _acceleration_slopes(params, phi)
         rates = frame_rates(params, phi, phi_dot, torque)
         return (*rates, jnp.stack([transition[1], s * transition[0]]))
 
@@ -137,10 +144,8 @@ def _frame_end_transition_jvp(space, frame_start, settings, order, primals, tang
         motion = space.motion(x, manoeuvre)
         return boom_torque(params, motion(nodes, 0), motion(nodes, 2))
 
-    torque_q, d_torque = jax.jvp(torque, (free,), (d_free,))
-    gain = jax.vmap(jax.grad(frame_acceleration, argnums=2), in_axes=(None, 0, 0))(
-        params, phi[:-1], torque_q
-    )
+    _, d_torque = jax.jvp(torque, (free,), (d_free,))
+    _, gain = _acceleration_slopes(params, phi[:-1])
     t = transition[:-1]
     # Phi^{-1} b with det Phi = 1: b = (0, gain).
     inverse_b = jnp.stack([-t[:, 0, 1] * gain, t[:, 0, 0] * gain], axis=-1)
@@ -170,8 +175,6 @@ def frame_end_jacobian(x, params, manoeuvre, space: SplineSpace, frame_start, se
     # every basis function in Taylor form, (K, n_control, p + 1)
     basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree)).transpose(0, 2, 1)
     curve = motion.piecewise()
-    slope = jax.grad(frame_acceleration, argnums=1)
-    gain = jax.grad(frame_acceleration, argnums=2)
 
     def field(t, y, args):
         phi, phi_dot, transition, _ = y
@@ -181,11 +184,11 @@ def frame_end_jacobian(x, params, manoeuvre, space: SplineSpace, frame_start, se
         d_torque = (
             params.driven_inertia * b2 / duration**2 - params.static_moment * jnp.sin(alpha) * b0
         )
-        g = gain(params, phi, torque)
+        slope, g = _acceleration_slopes(params, phi)
         inverse_b = jnp.stack([-transition[0, 1] * g, transition[0, 0] * g])
         return (
             *frame_rates(params, phi, phi_dot, torque),
-            jnp.stack([transition[1], slope(params, phi, torque) * transition[0]]),
+            jnp.stack([transition[1], slope * transition[0]]),
             inverse_b[:, None] * d_torque[None, :],
         )
 

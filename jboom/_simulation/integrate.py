@@ -29,6 +29,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from .._errors import ParameterError
 from .._model.parameters import BoomParameters
@@ -199,11 +200,10 @@ def equal_step_settings(params: BoomParameters, duration, fixed_steps: int, solv
 
 
 def _rms_norm_of_state(error):
-    """The RMS norm of the first part of a `(y, s)` error: the adaptive controller of a
-    sensitivity integration sees only $y$ (the same steps as without sensitivities)."""
-    leaves = [jnp.ravel(leaf) for leaf in jax.tree.leaves(error[0])]
-    flat = jnp.concatenate(leaves)
-    return jnp.sqrt(jnp.mean(flat**2))
+    """diffrax's default error norm (`optimistix.rms_norm`) of the first part of a `(y, s)`
+    error: the adaptive controller of a sensitivity integration sees only $y$ (the same steps
+    as without sensitivities)."""
+    return optx.rms_norm(error[0])
 
 
 def integrate(

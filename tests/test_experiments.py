@@ -47,3 +47,28 @@ def test_benchmark_smoke(tmp_path):
     _run("benchmark_optimize.py", "--out", str(out), tmp_path=tmp_path)
     report = json.loads((out / "benchmark.json").read_text())
     assert {c["duration_s"] for c in report["cases"]} == {1.0, 3.0}
+
+
+@pytest.mark.slow
+def test_benchmark_compile_smoke(tmp_path):
+    """experiments/benchmark_compile.py in SMOKE mode: a row for every part of the torque and
+    the residual, each compiled and run in its own process."""
+    out = tmp_path / "compile.json"
+    _run(
+        "benchmark_compile.py",
+        "--terms",
+        "torque,residual",
+        "--parts",
+        "value_and_grad,solve_motion",
+        "--out",
+        str(out),
+        tmp_path=tmp_path,
+    )
+    report = json.loads(out.read_text())
+    assert [(r["term"], r["part"]) for r in report["rows"]] == [
+        ("torque", "value_and_grad"),
+        ("torque", "solve_motion"),
+        ("residual", "value_and_grad"),
+        ("residual", "solve_motion"),
+    ]
+    assert all(r["compile_seconds"] > 0 and r["run_seconds"] > 0 for r in report["rows"])

@@ -33,13 +33,13 @@ _EXPORTS = {
     "mean_square_torque": "_criteria.criteria",
     "mean_square_torque_rate": "_criteria.criteria",
     "CylinderResult": "_problems.cylinder",
-    "CylinderSimulation": "_problems.cylinder",
+    "CylinderSimulation": "_simulation.cylinder",
     "cylinder_end_angles": "_problems.cylinder",
     "evaluate_cylinder_motion": "_problems.cylinder",
     "fit_command": "_problems.cylinder",
-    "held_frame_angle": "_problems.cylinder",
+    "held_frame_angle": "_simulation.cylinder",
     "optimise_cylinder_motion": "_problems.cylinder",
-    "simulate_cylinder": "_problems.cylinder",
+    "simulate_cylinder": "_simulation.cylinder",
     "boom_torque": "_model.dynamics",
     "check_geometry": "_model.dynamics",
     "cylinder_length": "_model.dynamics",
@@ -74,7 +74,7 @@ _EXPORTS = {
     "optimise_motion": "_problems.boom",
     "solve_constrained_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
-    "frame_end_forward": "_problems.zero_residual",
+    "frame_end_forward": "_simulation.sensitivities",
     "residual_and_jacobian": "_problems.zero_residual",
     "solve_zero_residual": "_problems.zero_residual",
     "BoomParameters": "_model.parameters",
@@ -87,6 +87,8 @@ _EXPORTS = {
     "SimulationSettings": "_simulation.frame",
     "check_simulation": "_simulation.frame",
     "equal_step_settings": "_simulation.frame",
+    "equal_steps": "_simulation.integrate",
+    "integrate": "_simulation.integrate",
     "fixed_steps_for": "_simulation.frame",
     "frame_initial_angle": "_simulation.frame",
     "frame_measures": "_simulation.frame",
@@ -171,19 +173,18 @@ if TYPE_CHECKING:
     from ._problems.boom import solve_constrained_motion as solve_constrained_motion
     from ._problems.boom import solve_motion as solve_motion
     from ._problems.cylinder import CylinderResult as CylinderResult
-    from ._problems.cylinder import CylinderSimulation as CylinderSimulation
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
     from ._problems.cylinder import fit_command as fit_command
-    from ._problems.cylinder import held_frame_angle as held_frame_angle
     from ._problems.cylinder import optimise_cylinder_motion as optimise_cylinder_motion
-    from ._problems.cylinder import simulate_cylinder as simulate_cylinder
     from ._problems.problem import Problem as Problem
     from ._problems.schema import OPTIONS as OPTIONS
     from ._problems.schema import options_table as options_table
-    from ._problems.zero_residual import frame_end_forward as frame_end_forward
     from ._problems.zero_residual import residual_and_jacobian as residual_and_jacobian
     from ._problems.zero_residual import solve_zero_residual as solve_zero_residual
+    from ._simulation.cylinder import CylinderSimulation as CylinderSimulation
+    from ._simulation.cylinder import held_frame_angle as held_frame_angle
+    from ._simulation.cylinder import simulate_cylinder as simulate_cylinder
     from ._simulation.frame import FRAME_STARTS as FRAME_STARTS
     from ._simulation.frame import FrameMeasures as FrameMeasures
     from ._simulation.frame import Simulation as Simulation
@@ -195,10 +196,13 @@ if TYPE_CHECKING:
     from ._simulation.frame import frame_measures as frame_measures
     from ._simulation.frame import integrate_frame as integrate_frame
     from ._simulation.frame import simulate as simulate
+    from ._simulation.integrate import equal_steps as equal_steps
+    from ._simulation.integrate import integrate as integrate
     from ._simulation.measures import Measures as Measures
     from ._simulation.measures import measure as measure
     from ._simulation.measures import motion_measures as motion_measures
     from ._simulation.measures import save_points_for as save_points_for
+    from ._simulation.sensitivities import frame_end_forward as frame_end_forward
     from ._simulation.solver import UnrolledDopri8 as UnrolledDopri8
     from ._studies.batch import FrameSettings as FrameSettings
     from ._studies.batch import PointResult as PointResult

@@ -116,6 +116,7 @@ def test_zv_and_zvd_leave_no_residual_vibration_on_the_linearised_frame(T):
         assert closed < 1e-7 * quintic
 
 
+@pytest.mark.slow
 def test_full_model_residual_of_shaped_motions_is_small():
     """On the nonlinear model (gravity S cos a in the torque) the shapers leave a small
     residual: measured 1.7e-6 deg (ZV) vs 0.31 deg (quintic) for T = 1 s."""

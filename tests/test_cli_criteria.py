@@ -71,6 +71,7 @@ def test_residual_weight_removes_the_residual_vibration(tmp_path):
     assert weighted["rms_torque"] < 1.001 * plain["rms_torque"]
 
 
+@pytest.mark.slow
 def test_residual_weight_with_the_duhamel_frame_solver(tmp_path):
     """`--frame-solver duhamel`: the optimum's criterion, $S\\sqrt{(M_{rms}/S)^2 +
     w (A_{res}/d)^2}$, agrees with its RMS torque and the residual amplitude of the summary's

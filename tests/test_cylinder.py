@@ -68,6 +68,7 @@ def _quintic_psi(params, manoeuvre, n=20):
     return jboom.BoomMotion(coefficients + wiggle, manoeuvre.duration, 5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("duration", [1.0, 3.0])
 def test_simulation_matches_dop853(duration):
     params = jboom.BoomParameters()
@@ -80,6 +81,7 @@ def test_simulation_matches_dop853(duration):
     np.testing.assert_allclose(sim.rms_torque, np.sqrt(q[-1]), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_equilibrium_is_a_fixed_point():
     params = jboom.BoomParameters()
     psi0, _ = cylinder_end_angles(params, jboom.Manoeuvre())
@@ -173,6 +175,7 @@ def test_augmented_lagrangian_known_answer():
     np.testing.assert_allclose(out.x, ref.x, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_open_loop_at_other_stiffness_matches_dop853():
     design = jboom.BoomParameters()
     psi = _quintic_psi(design, jboom.Manoeuvre(duration=1.0))

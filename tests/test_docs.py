@@ -34,19 +34,6 @@ NARRATION = [
 ]
 PATTERN = re.compile("|".join(f"(?:{p})" for p in NARRATION), re.IGNORECASE)
 
-#: Modules whose docstrings and comments are reworded separately; each leaves this list once
-#: it passes.
-PENDING = {
-    "jboom/__init__.py",
-    "jboom/_criteria/criteria.py",
-    "jboom/_model/parameters.py",
-    "jboom/_studies/batch.py",
-    "jboom/_studies/optimize_run.py",
-    "jboom/_studies/robust.py",
-    "jboom/_studies/sweep.py",
-}
-PENDING_FOLDERS = ("jboom/_simulation/", "jboom/_problems/", "jboom/cli/")
-
 
 def _files() -> list[str]:
     paths = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -65,8 +52,6 @@ def _narration(text: str) -> list[str]:
 
 @pytest.mark.parametrize("name", _files())
 def test_no_narration(name):
-    if name in PENDING or name.startswith(PENDING_FOLDERS):
-        pytest.skip(f"{name} is reworded separately (PENDING in tests/test_docs.py)")
     found = _narration((ROOT / name).read_text(encoding="utf-8"))
     assert not found, f"{name} narrates its history; describe the product instead:\n" + "\n".join(
         found

@@ -25,6 +25,7 @@ def _run(script, *args, tmp_path):
     return done
 
 
+@pytest.mark.slow
 def test_paper_figures_smoke(tmp_path):
     out = tmp_path / "figures"
     _run("paper_figures.py", "--out", str(out), tmp_path=tmp_path)

@@ -92,6 +92,7 @@ def test_frame_terms_match_scipy(frame_start):
     assert grid_max <= peak * (1 + 1e-12) <= grid_max + scale * math.log(2 * 201) / 100.0
 
 
+@pytest.mark.slow
 def test_frame_term_gradients_match_finite_differences():
     """Reverse mode (the transposed rule of the forward sensitivities; equal steps, so the loss
     is a smooth function of the control points) against central differences, for every
@@ -118,6 +119,7 @@ def test_frame_term_gradients_match_finite_differences():
             assert jacobian[i] @ v == pytest.approx(fd[i], rel=1e-6, abs=1e-9 * scale), name
 
 
+@pytest.mark.slow
 def test_frame_term_design_derivative_matches_finite_differences():
     """The frame terms' derivative with respect to the stiffness (a design sensitivity: forward
     mode through the same simulation) against central differences."""
@@ -157,6 +159,7 @@ def test_optimum_of_a_frame_term_has_its_implicit_derivative():
     np.testing.assert_allclose(derivative, fd, rtol=0, atol=1e-4 * np.abs(fd).max())
 
 
+@pytest.mark.slow
 def test_closed_form_residual_amplitude_matches_simulated_hold():
     """After a smooth optimum (small oscillation), the simulated free oscillation in the hold
     phase has the closed-form amplitude A_res (the boom held still by the static torque)."""

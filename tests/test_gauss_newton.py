@@ -40,6 +40,7 @@ def test_which_criteria_take_the_gauss_newton_path():
     assert not residual_only(jboom.RMSTorque())
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_differences():
     params, man = jboom.BoomParameters(stiffness=STIFFNESS), jboom.Manoeuvre()
     value, derivatives = residual_gauss_newton(_criterion(), params, man, SPACE)

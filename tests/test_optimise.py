@@ -59,6 +59,7 @@ def test_gradient_wrt_parameters_matches_finite_differences(field):
     assert grad == pytest.approx(fd, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_gradient_of_optimum_wrt_duration_matches_finite_differences():
     """Differentiating through the whole optimisation (the optimum's value) by the envelope
     theorem equals the finite difference of re-optimised values."""

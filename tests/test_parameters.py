@@ -82,6 +82,7 @@ def test_rms_torque_derivative_in_boom_length_includes_the_inertia():
     assert abs(total - float(partial.boom_length)) > 0.05 * abs(total)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("field", INPUTS)
 def test_residual_vibration_total_derivatives(field):
     _total_derivative_check(residual_after_move, field)

@@ -206,6 +206,7 @@ def test_both_commands_merge_config_and_command_line_weights_the_same_way(tmp_pa
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_one_point_sweep_equals_jboom_optimize(tmp_path):
     options = ["--n-control", "12", "--rate-weight", "0.1", "--ends", "smooth", "--degree", "6"]
     options += ["--payload-mass", "450", "--frame-start", "equilibrium", "--alpha-end", "80"]

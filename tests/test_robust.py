@@ -39,6 +39,7 @@ def _free(wiggle=0.03):
     return free + wiggle * jnp.sin(1.7 * jnp.arange(SPACE.n_free))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("aggregate", ["mean", pytest.param("worst", marks=pytest.mark.slow)])
 def test_robust_loss_matches_single_evaluations(aggregate):
     robust = jboom.RobustCriterion(BASE, SAMPLE, aggregate, sharpness=50.0)
@@ -66,6 +67,7 @@ def test_weighted_mean_uses_the_probabilities():
     assert float(robust.aggregate_losses(losses)) == pytest.approx(2.5, rel=1e-15)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("aggregate", ["mean", pytest.param("worst", marks=pytest.mark.slow)])
 def test_robust_gradient_matches_finite_differences(aggregate):
     robust = jboom.RobustCriterion(BASE, SAMPLE, aggregate, sharpness=50.0)
@@ -88,6 +90,7 @@ def test_robust_gradient_matches_finite_differences(aggregate):
 @pytest.mark.parametrize(
     "frame_start", [pytest.param("zero", marks=pytest.mark.slow), "equilibrium"]
 )
+@pytest.mark.slow
 def test_open_loop_response_matches_scipy(frame_start):
     motion = SPACE.motion(_free(), MANOEUVRE)
     stiffness = np.array([5e4, 5e5])  # steps and the 2001-point grid sized from 5e5

@@ -270,6 +270,7 @@ def test_step_limit_is_reported():
 # Differentiation and batching
 
 
+@pytest.mark.slow
 def test_gradient_in_stiffness_matches_finite_difference_of_scipy():
     duration = 1.0
     motion = make_motion("quintic", duration)
@@ -285,6 +286,7 @@ def test_gradient_in_stiffness_matches_finite_difference_of_scipy():
     assert abs(fd) > 1e-10
 
 
+@pytest.mark.slow
 def test_vmap_over_stiffness_equals_separate_calls():
     stiffnesses = jnp.array([2e5, 5e5, 1e6])
     motion = make_motion("quintic", 1.0)

@@ -60,6 +60,7 @@ def test_against_closed_form():
     np.testing.assert_allclose(sol.ys[1], v, rtol=0, atol=2e-9 * OMEGA)
 
 
+@pytest.mark.slow
 def test_derivatives_forward_and_reverse_agree_with_closed_form():
     # d x(t) / d forcing = a (cos 3t - cos w t): linear in the forcing
     ts = jnp.asarray([2.0])

@@ -57,6 +57,7 @@ def test_each_lane_equals_its_single_optimisation(batched):
         )
 
 
+@pytest.mark.slow
 def test_each_lane_equals_its_single_point_solve(batched):
     single_point = eqx.filter_jit(solve_point)
     for i in (0, 4):
@@ -69,6 +70,7 @@ def test_each_lane_equals_its_single_point_solve(batched):
         assert int(batched.frame_steps[i]) == int(alone.frame_steps)
 
 
+@pytest.mark.slow
 def test_frame_measures_agree_with_adaptive_simulation(batched):
     """Independent reference: jboom.simulate (adaptive Dopri8, rtol 1e-10) on a fine grid."""
     assert np.all(np.asarray(batched.frame_ok)) and np.all(np.asarray(batched.geometry_ok))

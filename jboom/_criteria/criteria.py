@@ -8,7 +8,7 @@ $$M_{ck} = \\Big[\\frac1T \\int_0^T M^2\\,dt\\Big]^{1/2},
 **Comprehensive (torque-rate) criterion** (the paper's proposed follow-up):
 $$C_\\delta = \\Big[\\frac1T \\int_0^T \\big(M^2 + \\delta^2 \\dot M^2\\big)\\,dt\\Big]^{1/2},
 \\qquad \\dot M = J\\dddot\\alpha - S\\dot\\alpha\\sin\\alpha,\\quad \\delta \\ge 0 \\text{ (s)};$$
-$\\delta = 0$ is eq. (5). Its Euler-Poisson equation is of sixth order (`jboom._reference`).
+$\\delta = 0$ is eq. (5). Its Euler-Poisson equation is of sixth order (`jboom.reference.bvp`).
 $\\dot M$ is continuous when the spline's degree is at least 4 (it is square-integrable for
 degree 3, but the optimum is smooth and converges much faster at degree 5 or 6).
 

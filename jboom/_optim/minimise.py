@@ -129,8 +129,8 @@ def newton_direction(hessian, grad, floor):
     $H = V\\Lambda V^\\top$ of the symmetrised Hessian: the eigenvalues' magnitudes, floored at
     `floor` $= \\epsilon$ times the largest, so that $d$ is a descent direction for any $H$. Where
     $H$ is positive definite and well conditioned (the usual case near an optimum) this is the
-    exact Newton step $-H^{-1} g$, computed by a Cholesky factorisation (about ten times cheaper
-    than an eigendecomposition for $n = 16$): it is taken when the factorisation succeeds and
+    exact Newton step $-H^{-1} g$, computed by a Cholesky factorisation (far cheaper than an
+    eigendecomposition): it is taken when the factorisation succeeds and
     the step's Rayleigh quotient $d^\\top H d / d^\\top d$ (a weighted mean of the eigenvalues
     that the step is made of) is at least $\\epsilon \\lVert H\\rVert_F \\ge
     \\epsilon\\lambda_{max}$; a step dominated by eigenvalues below the floor (or an indefinite

@@ -4,17 +4,17 @@ torque), with the end conditions (eq. 9) exact by construction.
 `optimise_motion` is the entry point: it validates its input, runs the jitted optimisation
 (`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimiser
 diverged. The numerical methods (modified Newton, preconditioned L-BFGS) are in
-`jboom._minimise`.
+`jboom._optim.minimise`.
 
-**Constraints** (`constraints=jboom.MotionConstraints(...)`, `jboom._constraints`): the
+**Constraints** (`constraints=jboom.MotionConstraints(...)`, `jboom._criteria.constraints`): the
 criterion's loss is minimised subject to the scaled constraints by the augmented Lagrangian of
-`jboom._constrained`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
+`jboom._optim.augmented_lagrangian`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
 simulation-free part plus the penalty's Gauss-Newton term. The result reports the remaining
 violation; `optimise_motion` raises `OptimisationError` rather than return a motion that
 violates its constraints beyond the tolerance. The zero-residual condition alone, with a
 criterion without simulated terms, is solved by SQP instead (`MotionConstraints`'s default
-`method="auto"`; `jboom._zero_residual`: Newton-KKT steps with the criterion's exact Hessian
-and the constraint's Jacobian from the frame's transition matrix; about 5 times faster,
+`method="auto"`; `jboom._problems.zero_residual`: Newton-KKT steps with the criterion's exact Hessian
+and the constraint's Jacobian from the frame's transition matrix;
 docs/constraints.md).
 """
 
@@ -113,13 +113,13 @@ def solve_motion(
     points (for a monotone `space`, the increment parameters $z$: see `SplineSpace.free_part`).
 
     **Monotone motion** (`space.monotone`): the loss is minimised over the parameters $z$ of the
-    monotone set (`jboom._trajectory`), plus $(\\lVert z\\rVert^2 - 1)^2$ to pin their scale; the
+    monotone set (`jboom._motion.trajectory`), plus $(\\lVert z\\rVert^2 - 1)^2$ to pin their scale; the
     reported `criterion` is the criterion alone.
 
     A criterion whose loss needs a simulation (`criterion.needs_simulation`, e.g. a
     `WeightedCriterion` with a frame term): if its only simulated term is the residual
     vibration and its simulation has equal steps, by the modified Newton method with a
-    Gauss-Newton curvature (`jboom._gauss_newton`: the frame's transition matrix and a
+    Gauss-Newton curvature (`jboom._problems.gauss_newton`: the frame's transition matrix and a
     sensitivity quadrature give the residual's Jacobian, no reverse mode through the
     solver); otherwise by preconditioned L-BFGS, with the Hessian of its simulation-free
     `criterion.preconditioner_loss` at the start as the preconditioner: the modified Newton
@@ -230,7 +230,7 @@ def solve_constrained_motion(
 ) -> OptimisationResult:
     """The pure constrained optimisation (no checks, no exceptions; `jit`/`vmap`-friendly):
     minimise `criterion.loss` over the free control points subject to `constraints`, by
-    `jboom._constrained.augmented_lagrangian` with the constraints' `solver` settings.
+    `jboom._optim.augmented_lagrangian.augmented_lagrangian` with the constraints' `solver` settings.
 
     Inner solves: L-BFGS preconditioned by the Hessian (at each inner start) of the
     criterion's simulation-free part (`criterion.loss`, or `criterion.preconditioner_loss`
@@ -345,7 +345,7 @@ def solve_constrained_motion(
 
 def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, initial_free):
     """`solve_constrained_motion` for `method="sqp"` (the zero-residual condition alone, by
-    `jboom._zero_residual.solve_zero_residual`; `constraints.simulation` must have
+    `jboom._problems.zero_residual.solve_zero_residual`; `constraints.simulation` must have
     `fixed_steps`, as `optimise_motion` sets)."""
     settings = SQPSettings(ctol=constraints.solver.ctol, gtol=constraints.solver.inner.gtol)
     params, manoeuvre = jax.lax.stop_gradient((params, manoeuvre))
@@ -520,7 +520,7 @@ def _describe(v: ConstraintViolation) -> str:
 
 def _fine_check(params, motion, constraints: MotionConstraints, frame_start) -> dict:
     """Excess over each bound on a grid ten times finer than the constraint grid, the frame
-    by the adaptive default simulation (see `jboom._constraints`)."""
+    by the adaptive default simulation (see `jboom._criteria.constraints`)."""
     n = 10 * (constraints.n_grid - 1) + 1
     if not constraints.bounds:
         zero = jnp.zeros(())

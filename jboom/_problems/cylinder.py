@@ -33,7 +33,7 @@ frame starting in equilibrium (same motions, same $M(t)$, same criterion), so it
 that form, where the unknown $\\alpha$ is smooth; the command is $\\psi = \\alpha - \\varphi$,
 fitted by a fine spline and checked by running it through the coupled simulation. Validated
 against an independent CasADi/IPOPT transcription of the problem *in $\\psi$*
-(`jboom._transcription`): docs/cylinder-mode.md.
+(`jboom.reference.transcription`): docs/cylinder-mode.md.
 
 **Open loop off the design point.** `evaluate_cylinder_motion` runs a given $\\psi(t)$ at other
 parameters (say another stiffness): the frame starts at the cylinder-held equilibrium of those
@@ -186,8 +186,8 @@ class CylinderResult(eqx.Module):
 #: Knot intervals of the optimised boom motion per period of the frame's boom-held oscillation,
 #: and intervals added for the smooth part of the motion (default `SplineSpace` of
 #: `optimise_cylinder_motion`). The terminal condition's price is carried by a component of
-#: $M$ at that frequency spread over the whole move, which the spline must resolve: measured
-#: for the paper's T = 3 s case (58 periods), 60, 100 and 140 control points end 25.7, 4.9 and
+#: $M$ at that frequency spread over the whole move, which the spline must resolve: for
+#: the paper's T = 3 s case (58 periods), 60, 100 and 140 control points end 25.7, 4.9 and
 #: 0.03 N m above the converged optimum (docs/cylinder-mode.md).
 ALPHA_INTERVALS_PER_PERIOD = 3
 ALPHA_EXTRA_INTERVALS = 15

@@ -20,12 +20,9 @@ $\\delta y(T) = \\Phi(T)\\int_0^T \\Phi^{-1} b\\,\\delta M\\,dt$ (`jboom._proble
 same equal Dopri8 steps as the loss: the continuous sensitivity integrated to the simulation's
 accuracy, not the derivative of the discrete simulation itself, from which it differs by
 2e-10 to 9e-10 relative (c = 1e5 to 1e7, T = 1 s, 20 control points, against `jax.jacfwd`
-through `frame_end_forward`). Timed alone (`experiments/benchmark_solver.py`, 552 steps) it costs
-about as much as forward mode's $n$ tangents per lane of a batch of 64 (0.81 against 0.86 ms)
-and more for one lane (5.2 against 3.9 ms), while the whole batched sweep ran 195-204 solves/s
-with it against 116 with forward mode (docs/sweeps.md; what in the whole solve makes that
-difference is not isolated); reverse mode would take two checkpointed backward passes of
-several forward solves each. The gradient's error of that order moves the
+through `frame_end_forward`; `experiments/benchmark_solver.py` compares its cost with forward
+mode's $n$ tangents); reverse mode would take two checkpointed backward passes of several
+forward solves each. The gradient's error of that order moves the
 optimum's criterion only at second order. The curvature leaves out $2 w \\sum_k r_k \\nabla^2 r_k$,
 which vanishes with the residual: the modified Newton method of `jboom.minimise` then
 converges linearly at a rate of order $\\lVert r\\rVert$ (fast where the optimum leaves a small

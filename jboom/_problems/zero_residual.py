@@ -1,8 +1,8 @@
-"""The zero-residual boom-mode problem solved by SQP (`jboom._sqp`): minimise a simulation-free
+"""The zero-residual boom-mode problem solved by SQP (`jboom._optim.sqp`): minimise a simulation-free
 criterion over the free control points subject to the frame's terminal rest,
 $$c(x) = \\Big(\\frac{\\varphi(T) - \\varphi_{eq}(\\alpha_T)}{d},\\;
 \\frac{\\dot\\varphi(T)}{\\omega d}\\Big) = 0$$
-(`jboom._constraints.residual_constraint`; $\\varphi$ from (2b) driven by the torque (4) of
+(`jboom._criteria.constraints.residual_constraint`; $\\varphi$ from (2b) driven by the torque (4) of
 the motion).
 
 The criterion's Hessian is exact and cheap (no simulation). The constraint's $2 \\times n$
@@ -84,9 +84,7 @@ def solve_zero_residual(
     Hessian. The constraint's Jacobian: `jacobian="transition"` (default,
     `frame_end_transition`: the transition matrix read at Gauss nodes), `"sensitivity"`
     (`residual_and_jacobian`: the transition matrix with the sensitivity quadrature in the
-    integration; with the 60-200 control points of the zero-residual problems its $2 \\times$
-    `n_control` accumulators gain nothing on the nodes: T = 1 s took 53 ms in a run where
-    CasADi took 39 ms, against 43 ms when CasADi took 28 ms) or `"forward"` (`jax.jacfwd` through `frame_end_forward`); the
+    integration) or `"forward"` (`jax.jacfwd` through `frame_end_forward`); the
     constraint itself (the line search's trial points) always by `frame_end_forward`. Pure
     (jit/vmap-friendly), no checks: the criterion must not need a simulation
     (`criterion.needs_simulation`). With `simulation.solver == "duhamel"` the constraint is

@@ -37,7 +37,7 @@ steps per period), with 8 nodes each. The end state needs only the panels' Gauss
 exact to degree 15, whose error on a quarter period is of order
 $(\\pi/4)^{16}/16! \\approx 10^{-15}$. The running integrals at the nodes (degree 7,
 $(\\pi/4)^{8}/8! \\approx 4\\cdot10^{-6}$ relative) enter only through the small gravity term
-$w\\cos\\varphi$. Measured: 8 nodes agree with 16 to 6e-13 static deflections (T up to 5 s),
+$w\\cos\\varphi$. 8 nodes agree with 16 to 6e-13 static deflections (T up to 5 s),
 and the end state with scipy's DOP853 at rtol 1e-13 to 1.2e-11 (tests/test_duhamel.py).
 """
 
@@ -134,9 +134,8 @@ def _panel_rule(n_nodes: int):
 @functools.cache
 def _strictly_upper(size: int) -> np.ndarray:
     """$U_{ij} = 1$ for $i < j$: `totals @ U` sums the panels before each one, a cumulative
-    sum as one small matrix product (XLA's `cumsum` is a reduce-window on a CPU: 5 us for
-    90 x 16 values, measured by hand; used instead beyond `_MATRIX_CUMSUM_LIMIT` panels,
-    where the matrix would grow large)."""
+    sum as one small matrix product (XLA's `cumsum` is a reduce-window on a CPU; `cumsum`
+    is used beyond `_MATRIX_CUMSUM_LIMIT` panels, where the matrix would grow large)."""
     upper = np.triu(np.ones((size, size)), 1)
     upper.setflags(write=False)
     return upper

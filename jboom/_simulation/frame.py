@@ -471,7 +471,7 @@ def frame_measures(
     `rod_force` is saved on (at least 2).
 
     `end_only`: integrate $(\\varphi, \\dot\\varphi)$ alone and save only the end state, for
-    a criterion that needs nothing else (the residual vibration): about 10 times cheaper. The
+    a criterion that needs nothing else (the residual vibration): a much smaller integration. The
     mean squares are then NaN and `rod_force` is empty.
 
     `equilibrium_iterations`: safeguarded-Newton iterations for $\\varphi_{eq}(\\alpha(t))$ at

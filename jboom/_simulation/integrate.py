@@ -171,7 +171,7 @@ def fixed_steps_for(
     """One number of equal steps for `SimulationSettings(fixed_steps=...)`, the rule of
     `equal_steps` at the fastest natural frequency and the longest duration of a batch
     (concrete values). With Dopri8, 20 steps per period give the frame criteria to about
-    1e-10 relative (measured against rtol 1e-12 for the paper's case, T = 1 s and 3 s), and a
+    1e-10 relative (against an adaptive solve at rtol 1e-12 for the paper's case, T = 1 s and 3 s), and a
     loss that is a smooth function of the motion, which the optimiser needs (an adaptive step
     controller makes the loss piecewise smooth at the level of its tolerance)."""
     params = jax.tree.map(np.asarray, params)  # NumPy: no eager JAX operations to compile

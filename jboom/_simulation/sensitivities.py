@@ -122,7 +122,7 @@ def frame_end_transition(free, params, manoeuvre, space, frame_start, settings, 
     whatever $n$, where forward mode pushes $n$ tangents through every step. $\\delta M$ is
     smooth on each knot interval and $\\Phi$ turns by a fraction of a frame period there
     in the spaces jboom uses (3 intervals per period by default), which the 16-point rule
-    integrates to round-off. Measured against `jax.jacfwd` through `frame_end_forward`:
+    integrates to round-off. It agrees with `jax.jacfwd` through `frame_end_forward` to
     2e-11 (T = 1 s, 60 control points) and 3e-11 (T = 3 s, 200) relative; tested against
     the DOP853 variational equations (tests/test_sqp.py)."""
     _equal_steps(settings, "transition-matrix Jacobian")
@@ -206,6 +206,6 @@ def transition_order(space: SplineSpace, settings: SimulationSettings) -> int:
     """Gauss-Legendre points per knot interval for `frame_end_transition`: 16, or as many as
     the simulation's equal steps per knot interval if that is more (a stiff base turns $\\Phi$
     through several periods on one knot interval, where 16 points no longer integrate it:
-    measured against forward mode, relative errors 1.8e-4 at c = 1e7 and 6 at c = 1e8 with 16
+    against forward mode, relative errors 1.8e-4 at c = 1e7 and 6 at c = 1e8 with 16
     points, 1.6e-9 and 3.3e-9 with this rule; T = 1 s, 20 control points)."""
     return max(16, -(-settings.fixed_steps // space.n_intervals))

@@ -3,9 +3,9 @@ program for small states.
 
 `diffrax.Dopri8` runs its 14 stages in an inner `while` loop (equinox's checkpointed loop,
 chosen in diffrax for compile time), writing each stage into a `(14, ...)` buffer. For the
-frame's two to four scalar states that loop, not the vector field, is the cost of a step:
-measured on this project's 2-core CPU, about 12 us per Dopri8 step whatever the vector field,
-against about 0.1 us for a hand-unrolled Runge-Kutta step (`docs/performance.md`). This solver
+frame's two to four scalar states that loop, not the vector field, is the cost of a step,
+far above that of a hand-unrolled Runge-Kutta step (`experiments/benchmark_solver.py`,
+`docs/performance.md`). This solver
 is the same tableau (Prince & Dormand 1981, `diffrax.Dopri8.tableau`) with the stages written
 out as straight-line code, the same first-same-as-last reuse of the last stage, the same
 embedded 7th-order error estimate (so the same adaptive steps under `diffrax.PIDController`)

@@ -20,12 +20,12 @@ PAGE = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 
 #: the part of the package a definition lives in -> its heading, in the order of the data flow
 PARTS = {
-    "_problems": "Problems: what is optimised",
+    "_problems": "Problems: what is optimized",
     "_criteria": "Criteria and constraints",
     "_simulation": "Simulation and measures",
     "_motion": "Motions",
     "_model": "The model",
-    "_optim": "Generic optimisers",
+    "_optim": "Generic optimizers",
     "_studies": "Studies: batches, sweeps, robust and open-loop analyses",
     "_errors": "Errors",
 }

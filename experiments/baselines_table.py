@@ -1,10 +1,10 @@
-"""Baselines against optimised motions: RMS torque, RMS torque rate and residual vibration.
+"""Baselines against optimized motions: RMS torque, RMS torque rate and residual vibration.
 
     python experiments/baselines_table.py [--out results/baselines] [--docs]
 
 For T = 1 s and 3 s (paper values, 45 deg -> 85 deg, frame started at static equilibrium):
 the cubic and quintic point-to-point motions, ZV and ZVD input-shaped quintics tuned to
-$\\omega = \\sqrt{c l_2^2/J_2}$ (`jboom.input_shaped_motion`), and three optimised motions: the RMS-torque
+$\\omega = \\sqrt{c l_2^2/J_2}$ (`jboom.input_shaped_motion`), and three optimized motions: the RMS-torque
 optimum (eq. 6), the torque-rate optimum ($\\delta$ = 0.05 s, smooth ends) and a
 residual-weighted optimum (torque + `RESIDUAL_WEIGHT` x normalised $A_{res}^2$). Writes
 `baselines.json`, `baselines.md`, `config.json`, `provenance.json` atomically; `--docs` copies
@@ -47,9 +47,9 @@ CONFIG = {
 }
 
 
-def optimised_motions(params, manoeuvre):
+def optimized_motions(params, manoeuvre):
     n, T = CONFIG["n_control"], float(manoeuvre.duration)
-    settings = jboom.MinimiseSettings(max_iterations=CONFIG["max_iterations"])
+    settings = jboom.MinimizeSettings(max_iterations=CONFIG["max_iterations"])
     steps = fixed_steps_for(params, T)
     residual = jboom.WeightedCriterion(
         {"torque": 1.0, "residual": CONFIG["residual_weight"]},
@@ -67,9 +67,9 @@ def optimised_motions(params, manoeuvre):
     out = {}
     for name, (space, criterion) in cases.items():
         gtol = 1e-6 if criterion is residual else 1e-8
-        s = jboom.MinimiseSettings(max_iterations=settings.max_iterations, gtol=gtol)
+        s = jboom.MinimizeSettings(max_iterations=settings.max_iterations, gtol=gtol)
         start = time.perf_counter()
-        result = jboom.optimise_motion(params, manoeuvre, space, criterion, s)
+        result = jboom.optimize_motion(params, manoeuvre, space, criterion, s)
         out[name] = (result.motion, bool(result.converged), time.perf_counter() - start)
     return out
 
@@ -101,7 +101,7 @@ def main(argv=None) -> list:
         motions = {
             name: (baseline_motion(name, params, manoeuvre), True, 0.0) for name in BASELINES
         }
-        motions.update(optimised_motions(params, manoeuvre))
+        motions.update(optimized_motions(params, manoeuvre))
         for name, (motion, converged, seconds) in motions.items():
             measures = motion_measures(params, motion, frame_start=CONFIG["frame_start"])
             rows.append(

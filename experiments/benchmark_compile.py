@@ -7,7 +7,7 @@ sets them up (paper values, T = 1 s, 20 control points, the frame simulation wit
 20 per period, gtol 1e-6 where a term is simulated):
 
 - `value_and_grad`: `jax.jit(jax.value_and_grad(loss))` over the free control points;
-- `solve_motion`: the whole jitted optimisation (`jboom.solve_motion`);
+- `solve_motion`: the whole jitted optimization (`jboom.solve_motion`);
 - `batch`: the 64-lane batched sweep program of `experiments/benchmark_sweep.py` (stiffness
   1e5 to 1e6 N/m, the criterion's simulation sized for the stiffest lane, the frame response
   of every optimum), for the torque alone and `residual` by default (`--batch-terms`).
@@ -53,7 +53,7 @@ def _setup(term: str, stiffness=5e5):
     criterion = jboom.WeightedCriterion(
         weights, simulation=jboom.SimulationSettings(fixed_steps=steps)
     )
-    settings = jboom.MinimiseSettings(gtol=1e-8 if term == "torque" else 1e-6)
+    settings = jboom.MinimizeSettings(gtol=1e-8 if term == "torque" else 1e-6)
     return params, manoeuvre, space, criterion, settings
 
 

@@ -98,7 +98,7 @@ def _jboom_solve(params, manoeuvre, space, criterion, repeats):
     each: with the stiffness as the executable's only argument (the rest constants, as in
     CasADi's NLP, whose only parameters are the stiffness and the end equilibrium it gives),
     and with every parameter and the manoeuvre as arguments (one executable for any case)."""
-    settings = jboom.MinimiseSettings()
+    settings = jboom.MinimizeSettings()
     # Compiled ahead of time: the call runs the executable without jit's dispatch (the
     # tracing-cache lookup and pytree flattening cost 0.1-0.3 ms, as much as a whole
     # simulation-free solve), as IPOPT's time excludes building the NLP.
@@ -183,10 +183,10 @@ def bench_case(label, duration, ends, delta, weight, repeats, n_control, jit_c):
 
 def newton_anatomy(n_control, calls=400):
     """Where a simulation-free solve's time goes (torque rate, T = 1 s): the whole compiled
-    `minimise`, the same number of bare Newton iterations (gradient, Hessian,
+    `minimize`, the same number of bare Newton iterations (gradient, Hessian,
     Newton step; no line search, no bookkeeping), and each part alone, 100 times in a
     `fori_loop` (no dispatch). Best of `calls` calls, in microseconds."""
-    from jboom import minimise, newton_direction
+    from jboom import minimize, newton_direction
 
     params = jboom.BoomParameters(stiffness=STIFFNESS)
     manoeuvre = jboom.Manoeuvre(duration=1.0)
@@ -197,7 +197,7 @@ def newton_anatomy(n_control, calls=400):
     def loss(x):
         return criterion.loss(params, space.motion(x, manoeuvre))
 
-    iterations = int(minimise(loss, x0).iterations)
+    iterations = int(minimize(loss, x0).iterations)
 
     def bare_newton(x):
         def body(_, y):
@@ -214,7 +214,7 @@ def newton_anatomy(n_control, calls=400):
     hessian = jax.hessian(loss)(x0)
     gradient = jax.grad(loss)(x0)
     programs = {
-        "minimise": (lambda x: minimise(loss, x).x, x0, 1),
+        "minimize": (lambda x: minimize(loss, x).x, x0, 1),
         "bare_newton": (bare_newton, x0, 1),
         "gradient": (hundred(jax.grad(loss)), x0, 100),
         # H @ y consumes the whole Hessian (a slice of it could let XLA drop tangents)
@@ -297,8 +297,8 @@ def markdown(report) -> str:
     a = report["newton_anatomy"]
     lines += [
         "",
-        f"Anatomy of the first row's solve (best of 400 calls): the whole `minimise` "
-        f"({a['iterations']} Newton iterations) {a['minimise_us']:.0f} us; the same iterations "
+        f"Anatomy of the first row's solve (best of 400 calls): the whole `minimize` "
+        f"({a['iterations']} Newton iterations) {a['minimize_us']:.0f} us; the same iterations "
         f"plus the last convergence test as bare Newton steps (gradient, Hessian, "
         f"Newton step; no line search) {a['bare_newton_us']:.0f} us; alone, inside a "
         f"loop: gradient {a['gradient_us']:.1f} us, Hessian {a['hessian_us']:.1f} us, "

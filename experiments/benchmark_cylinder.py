@@ -4,10 +4,10 @@ equilibrium at both ends), side by side in one run.
 
     python experiments/benchmark_cylinder.py [--repeats 3] [--out results/benchmark_cylinder] [--docs]
 
-jboom: `jboom.optimise_cylinder_motion` (the zero-residual boom-mode solve in alpha, the
+jboom: `jboom.optimize_cylinder_motion` (the zero-residual boom-mode solve in alpha, the
 command psi = alpha - phi fitted and run through the coupled simulation), timed after one
 call that compiles it: the median of `--repeats` calls, both the whole call and the boom
-solve inside it (`optimise_motion`, the compiled augmented Lagrangian). CasADi: the
+solve inside it (`optimize_motion`, the compiled augmented Lagrangian). CasADi: the
 Hermite-Simpson transcription in psi (`jboom.reference.transcription`) solved from the quintic on
 grids of N intervals; the time is IPOPT's solve (building the NLP is not counted), median of
 `--repeats`. Accuracy: both criteria against the converged reference (N = 3200 with a
@@ -64,14 +64,14 @@ def bench_jboom(duration, n_control, repeats):
     space = jboom.SplineSpace(n_control=n_control)
 
     def whole():
-        return jboom.optimise_cylinder_motion(params, manoeuvre, space)
+        return jboom.optimize_cylinder_motion(params, manoeuvre, space)
 
     first, result = _timed(whole)
     calls = [_timed(whole)[0] for _ in range(repeats)]
     constraints = jboom.MotionConstraints(zero_residual=True)
 
     def boom():
-        out = jboom.optimise_motion(
+        out = jboom.optimize_motion(
             params, manoeuvre, space, constraints=constraints, frame_start="equilibrium"
         )
         return jax.block_until_ready(out)

@@ -1,4 +1,4 @@
-"""Benchmark: jboom's compiled optimisation, the cold `jboom optimize --json` command, and the
+"""Benchmark: jboom's compiled optimization, the cold `jboom optimize --json` command, and the
 paper's method (solve_bvp on the Euler-Poisson equation 8), for the same cases, side by side in
 one run.
 
@@ -175,7 +175,7 @@ def markdown(report) -> str:
     lines += [
         "",
         "Errors are relative to a solve_bvp reference at tol "
-        f"{REFERENCE_TOL:g}. jboom's one-off compilation of the optimiser took "
+        f"{REFERENCE_TOL:g}. jboom's one-off compilation of the optimizer took "
         f"{first['jboom_compile_s']:.2f} s.",
         "",
         "| cold `jboom optimize --json` (fresh process) | median wall time | ratio to the "

@@ -1,4 +1,4 @@
-"""Benchmark: a stiffness sweep of a stiffness-dependent criterion, every point optimised, timed in
+"""Benchmark: a stiffness sweep of a stiffness-dependent criterion, every point optimized, timed in
 one run three ways at matched accuracy:
 
 1. jboom vmapped: `jboom.solve_batch`, one compiled call for the whole batch (compile time
@@ -68,7 +68,7 @@ def machine():
 
 
 class Problem:
-    """The sweep's shared settings: space, optimiser, criterion (its simulation sized for the
+    """The sweep's shared settings: space, optimizer, criterion (its simulation sized for the
     stiffest point) and the frame response's equal steps."""
 
     def __init__(self, c_min, c_max, n_control, residual_weight, duration=1.0):
@@ -76,7 +76,7 @@ class Problem:
         self._compiled = {}
         self.duration = duration
         self.space = jboom.SplineSpace(n_control=n_control)
-        self.settings = jboom.MinimiseSettings(gtol=1e-6)  # as `jboom optimize`
+        self.settings = jboom.MinimizeSettings(gtol=1e-6)  # as `jboom optimize`
         self.n_steps = jboom.fixed_steps_for(jboom.BoomParameters(stiffness=c_max), duration)
         self.residual_weight = residual_weight
         self.criterion = jboom.WeightedCriterion(
@@ -251,7 +251,7 @@ def scaling_figure(report):
     loop = report["jboom"]["loop"]["solves_per_second"]
     ax.axhline(loop, color="C1", linestyle="-.", label="jboom loop of single solves")
     ax.set_xlabel("batch size (points in one call)")
-    ax.set_ylabel("optimisations per second")
+    ax.set_ylabel("optimizations per second")
     c0, c1 = report["stiffness_range"]
     ax.set_title(f"stiffness sweep c = {c0:g} to {c1:g} N/m, RMS torque + residual", fontsize=9)
     ax.legend(fontsize=8)

@@ -2,7 +2,7 @@
 frame from equilibrium, at rest in equilibrium at T) by SQP (`jboom.solve_zero_residual`, with the
 transition-matrix constraint Jacobian, and at T = 1 s also with the forward-mode one; and with
 the frame's end state by variation of constants, `SimulationSettings(solver="duhamel")`) and by
-the augmented Lagrangian (`jboom.optimise_motion` with
+the augmented Lagrangian (`jboom.optimize_motion` with
 `MotionConstraints(zero_residual=True, method="augmented_lagrangian")`: "auto" would take the SQP),
 against CasADi + IPOPT on the same optimal-control problem, side by side in one run.
 
@@ -97,7 +97,7 @@ def bench_jboom(duration, n_control, repeats):
     )
 
     def al_solve():
-        return jboom.optimise_motion(
+        return jboom.optimize_motion(
             params, manoeuvre, space, constraints=constraints, frame_start="equilibrium"
         )
 

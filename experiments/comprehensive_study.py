@@ -63,13 +63,13 @@ def _manoeuvre(T):
 
 def delta_sweep(params):
     rows = []
-    settings = jboom.MinimiseSettings(max_iterations=CONFIG["max_iterations"])
+    settings = jboom.MinimizeSettings(max_iterations=CONFIG["max_iterations"])
     for T in CONFIG["durations_s"]:
         for ends in CONFIG["ends"]:
             space = jboom.SplineSpace(n_control=CONFIG["n_control"], ends=ends)
             for delta in CONFIG["deltas_s"]:
                 start = time.perf_counter()
-                r = jboom.optimise_motion(
+                r = jboom.optimize_motion(
                     params, _manoeuvre(T), space, jboom.TorqueRate(delta), settings
                 )
                 seconds = time.perf_counter() - start
@@ -96,10 +96,10 @@ def residual_price(base_params):
     for c in CONFIG["price_stiffnesses"]:
         params = jboom.BoomParameters(stiffness=c)
         space = jboom.SplineSpace(n_control=CONFIG["n_control"])
-        free = jboom.optimise_motion(params, _manoeuvre(T), space)
+        free = jboom.optimize_motion(params, _manoeuvre(T), space)
         # the exact zero-residual end condition (SQP, `MotionConstraints(zero_residual=True)`)
         start = time.perf_counter()
-        zero = jboom.optimise_motion(
+        zero = jboom.optimize_motion(
             params,
             _manoeuvre(T),
             space,

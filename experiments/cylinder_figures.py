@@ -1,6 +1,6 @@
 """Figure of the optimal cylinder-mode motion (paper values, 45 deg -> 85 deg, T = 1 s and 3 s):
 the command psi(t) and the boom angle alpha(t), the frame's deflection from its quasi-static
-equilibrium, and the torque from jboom (`optimise_cylinder_motion`) against the independent
+equilibrium, and the torque from jboom (`optimize_cylinder_motion`) against the independent
 CasADi/IPOPT collocation optimum (N = 800) on the same axes.
 
     python experiments/cylinder_figures.py [--out results/cylinder_figures] [--docs]
@@ -32,7 +32,7 @@ from jboom.reference import solve_transcription  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 DURATIONS = (1.0,) if SMOKE else (1.0, 3.0)
-N_CONTROL = 40 if SMOKE else None  # None: optimise_cylinder_motion's default resolution
+N_CONTROL = 40 if SMOKE else None  # None: optimize_cylinder_motion's default resolution
 N_INTERVALS = 100 if SMOKE else 800
 
 
@@ -40,7 +40,7 @@ def solve(duration):
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), duration)
     space = None if N_CONTROL is None else jboom.SplineSpace(n_control=N_CONTROL)
-    result = jboom.optimise_cylinder_motion(params, manoeuvre, space)
+    result = jboom.optimize_cylinder_motion(params, manoeuvre, space)
     reference = solve_transcription(
         params, float(manoeuvre.alpha_start), float(manoeuvre.alpha_end), duration, N_INTERVALS
     )

@@ -66,7 +66,7 @@ def main(argv=None):
         manoeuvre,
         jboom.SplineSpace(n_control=args.n_control),
         criterion,
-        jboom.MinimiseSettings(gtol=1e-6),
+        jboom.MinimizeSettings(gtol=1e-6),
         jboom.FrameSettings(max_steps=1024),
     )
     record = {

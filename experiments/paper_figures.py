@@ -87,7 +87,7 @@ def solve_case(duration: float):
     a0, a1 = np.deg2rad(CONFIG["alpha_start_deg"]), np.deg2rad(CONFIG["alpha_end_deg"])
     manoeuvre = jboom.Manoeuvre(a0, a1, duration)
     space = jboom.SplineSpace(n_control=CONFIG["n_control"], degree=CONFIG["degree"])
-    result = jboom.optimise_motion(params, manoeuvre, space)
+    result = jboom.optimize_motion(params, manoeuvre, space)
     sim = jboom.simulate(
         params, result.motion, frame_start=CONFIG["frame_start"], n_save=CONFIG["n_save"]
     )
@@ -128,8 +128,8 @@ def solve_case(duration: float):
         "rms_torque_jboom": float(result.criterion),
         "rms_torque_bvp": bvp.rms_torque,
         "rms_relative_error": abs(float(result.criterion) - bvp.rms_torque) / bvp.rms_torque,
-        "optimiser_iterations": int(result.iterations),
-        "optimiser_converged": bool(result.converged),
+        "optimizer_iterations": int(result.iterations),
+        "optimizer_converged": bool(result.converged),
         "bvp_nodes": bvp.n_nodes,
         "bvp_max_residual": bvp.max_residual,
     }

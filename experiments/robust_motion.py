@@ -1,4 +1,4 @@
-"""Robust motion: one motion optimised for a range of base stiffness, against the nominal
+"""Robust motion: one motion optimized for a range of base stiffness, against the nominal
 optimum at c0, both executed open-loop on stiffness values off the design point, in both modes:
 boom-angle mode (the drive imposes the same alpha(t) whatever the real stiffness) and cylinder
 mode (the drive imposes the quasi-static command psi = alpha - phi_eq(alpha) of the design
@@ -115,7 +115,7 @@ def main(argv=None):
         CONFIG["duration_s"],
     )
     space = jboom.SplineSpace(n_control=CONFIG["n_control"], degree=CONFIG["degree"])
-    settings = jboom.MinimiseSettings(gtol=CONFIG["gtol"], max_iterations=CONFIG["max_iterations"])
+    settings = jboom.MinimizeSettings(gtol=CONFIG["gtol"], max_iterations=CONFIG["max_iterations"])
     sample = np.geomspace(*CONFIG["design_range"], CONFIG["design_sample_size"])
     grid = np.geomspace(
         CONFIG["evaluation_grid"]["start"],
@@ -138,11 +138,11 @@ def main(argv=None):
             base, sample, aggregate, sharpness=CONFIG["sharpness"]
         )
 
-    motions, optimiser, responses = {}, {}, {}
+    motions, optimizer, responses = {}, {}, {}
     for name, criterion in criteria.items():
         t0 = time.perf_counter()
-        result = jboom.optimise_motion(params, manoeuvre, space, criterion, settings)
-        optimiser[name] = {
+        result = jboom.optimize_motion(params, manoeuvre, space, criterion, settings)
+        optimizer[name] = {
             "criterion_N_m": float(result.criterion),
             "converged": bool(result.converged),
             "status": int(result.status),
@@ -161,7 +161,7 @@ def main(argv=None):
         cylinder[name] = cylinder_response(psi, params, grid, manoeuvre.alpha_end)
 
     in_range = (grid >= sample.min()) & (grid <= sample.max())
-    summary = {"design_sample": sample, "optimiser": optimiser, "motions": {}}
+    summary = {"design_sample": sample, "optimizer": optimizer, "motions": {}}
     for name, r in responses.items():
         residual = np.asarray(r.residual_amplitude)
         value = np.asarray(r.criterion)
@@ -263,7 +263,7 @@ def main(argv=None):
         figures=figures,
         docs_figures=docs if args.docs else None,
     )
-    print(json_bytes({"out": str(out), "optimiser": optimiser}).decode())
+    print(json_bytes({"out": str(out), "optimizer": optimizer}).decode())
 
 
 if __name__ == "__main__":

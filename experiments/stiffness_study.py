@@ -4,14 +4,14 @@ for T = 1 s and 3 s (paper values otherwise, 45 deg -> 85 deg, boom-angle mode).
 
     python experiments/stiffness_study.py [--out results/stiffness_study] [--docs]
 
-(a) The RMS-torque optimum (eq. 5; in boom mode it does not depend on c) optimised at every grid
+(a) The RMS-torque optimum (eq. 5; in boom mode it does not depend on c) optimized at every grid
     point by `jboom.solve_batch` (one vmapped call per frame start, both durations in one batch),
     and its frame response: max and RMS of phi - phi_eq(alpha(t)), the residual amplitude A_res,
     peak |F1|; for both frame starts ("zero", the paper's, and "equilibrium"). The max deflection
     comes from `jboom.open_loop_response` (an independent integration of the same motion at
     every c); A_res from both, compared.
 (b) A frame-aware optimum, `WeightedCriterion({"torque": 1, "residual": W})` with the frame at
-    equilibrium, optimised at each c of a coarser grid (`solve_batch`, L-BFGS through diffrax):
+    equilibrium, optimized at each c of a coarser grid (`solve_batch`, L-BFGS through diffrax):
     its RMS torque, A_res and trajectories against c.
 
 With SMOKE=1 the grids shrink so that a test runs the script end to end. Writes `results.json`,
@@ -142,7 +142,7 @@ def _vmapped_terms(params, motion, criterion):
 def part_b(space):
     """The frame-aware optimum at every c of the coarser grid, per duration."""
     c = _grid(CONFIG["stiffness_b"])
-    settings = jboom.MinimiseSettings(
+    settings = jboom.MinimizeSettings(
         gtol=CONFIG["gtol_b"], max_iterations=CONFIG["max_iterations_b"]
     )
     start = CONFIG["frame_start_b"]

@@ -38,7 +38,7 @@ _EXPORTS = {
     "evaluate_cylinder_motion": "_problems.cylinder",
     "fit_command": "_problems.cylinder",
     "held_frame_angle": "_simulation.cylinder",
-    "optimise_cylinder_motion": "_problems.cylinder",
+    "optimize_cylinder_motion": "_problems.cylinder",
     "simulate_cylinder": "_simulation.cylinder",
     "boom_torque": "_model.dynamics",
     "check_geometry": "_model.dynamics",
@@ -53,25 +53,25 @@ _EXPORTS = {
     "torque_rate": "_model.dynamics",
     "GeometryError": "_errors",
     "JboomError": "_errors",
-    "OptimisationError": "_errors",
+    "OptimizationError": "_errors",
     "ParameterError": "_errors",
     "SimulationError": "_errors",
     "ConstraintViolation": "_criteria.constraints",
     "residual_constraint": "_criteria.constraints",
     "MotionConstraints": "_criteria.constraints",
-    "MinimiseResult": "_optim.minimise",
-    "MinimiseSettings": "_optim.minimise",
-    "Status": "_optim.minimise",
-    "minimise": "_optim.minimise",
-    "newton_direction": "_optim.minimise",
+    "MinimizeResult": "_optim.minimize",
+    "MinimizeSettings": "_optim.minimize",
+    "Status": "_optim.minimize",
+    "minimize": "_optim.minimize",
+    "newton_direction": "_optim.minimize",
     "SQPResult": "_optim.sqp",
     "SQPSettings": "_optim.sqp",
     "sqp": "_optim.sqp",
     "OPTIONS": "_problems.schema",
     "options_table": "_problems.schema",
     "Problem": "_problems.problem",
-    "OptimisationResult": "_problems.boom",
-    "optimise_motion": "_problems.boom",
+    "OptimizationResult": "_problems.boom",
+    "optimize_motion": "_problems.boom",
     "solve_constrained_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
     "frame_end_forward": "_simulation.sensitivities",
@@ -134,7 +134,7 @@ if TYPE_CHECKING:
     from ._criteria.criteria import mean_square_torque_rate as mean_square_torque_rate
     from ._errors import GeometryError as GeometryError
     from ._errors import JboomError as JboomError
-    from ._errors import OptimisationError as OptimisationError
+    from ._errors import OptimizationError as OptimizationError
     from ._errors import ParameterError as ParameterError
     from ._errors import SimulationError as SimulationError
     from ._io.dataset import load_sweep as load_sweep
@@ -160,23 +160,23 @@ if TYPE_CHECKING:
     from ._motion.trajectory import BoomMotion as BoomMotion
     from ._motion.trajectory import Manoeuvre as Manoeuvre
     from ._motion.trajectory import SplineSpace as SplineSpace
-    from ._optim.minimise import MinimiseResult as MinimiseResult
-    from ._optim.minimise import MinimiseSettings as MinimiseSettings
-    from ._optim.minimise import Status as Status
-    from ._optim.minimise import minimise as minimise
-    from ._optim.minimise import newton_direction as newton_direction
+    from ._optim.minimize import MinimizeResult as MinimizeResult
+    from ._optim.minimize import MinimizeSettings as MinimizeSettings
+    from ._optim.minimize import Status as Status
+    from ._optim.minimize import minimize as minimize
+    from ._optim.minimize import newton_direction as newton_direction
     from ._optim.sqp import SQPResult as SQPResult
     from ._optim.sqp import SQPSettings as SQPSettings
     from ._optim.sqp import sqp as sqp
-    from ._problems.boom import OptimisationResult as OptimisationResult
-    from ._problems.boom import optimise_motion as optimise_motion
+    from ._problems.boom import OptimizationResult as OptimizationResult
+    from ._problems.boom import optimize_motion as optimize_motion
     from ._problems.boom import solve_constrained_motion as solve_constrained_motion
     from ._problems.boom import solve_motion as solve_motion
     from ._problems.cylinder import CylinderResult as CylinderResult
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
     from ._problems.cylinder import fit_command as fit_command
-    from ._problems.cylinder import optimise_cylinder_motion as optimise_cylinder_motion
+    from ._problems.cylinder import optimize_cylinder_motion as optimize_cylinder_motion
     from ._problems.problem import Problem as Problem
     from ._problems.schema import OPTIONS as OPTIONS
     from ._problems.schema import options_table as options_table

@@ -1,6 +1,6 @@
 """Exceptions raised by jboom. Each message names the offending value and how to fix it."""
 
-__all__ = ["JboomError", "ParameterError", "GeometryError", "SimulationError", "OptimisationError"]
+__all__ = ["JboomError", "ParameterError", "GeometryError", "SimulationError", "OptimizationError"]
 
 
 class JboomError(Exception):
@@ -19,5 +19,5 @@ class SimulationError(JboomError, RuntimeError):
     """The diffrax simulation failed (step limit reached, non-finite state, ...)."""
 
 
-class OptimisationError(JboomError, RuntimeError):
-    """The optimiser diverged (non-finite criterion) or failed to produce a usable motion."""
+class OptimizationError(JboomError, RuntimeError):
+    """The optimizer diverged (non-finite criterion) or failed to produce a usable motion."""

@@ -27,7 +27,7 @@ N_CONTROL = 40
 def _solve(overrides, a0_deg, a1_deg, T):
     params = jboom.BoomParameters(**overrides)
     a0, a1 = np.deg2rad(a0_deg), np.deg2rad(a1_deg)
-    result = jboom.optimise_motion(
+    result = jboom.optimize_motion(
         params, jboom.Manoeuvre(a0, a1, T), jboom.SplineSpace(n_control=N_CONTROL)
     )
     reference = solve_rms_torque_bvp(
@@ -61,7 +61,7 @@ def test_optimum_matches_euler_poisson_bvp(label, overrides, a0, a1, T):
 def test_design_notes_numbers():
     """The design notes' reproducible numbers: 50442.08 N m (T = 1 s), 19675.11 N m (3 s)."""
     for T, expected in ((1.0, 50442.08), (3.0, 19675.11)):
-        result = jboom.optimise_motion(manoeuvre=jboom.Manoeuvre(duration=T))
+        result = jboom.optimize_motion(manoeuvre=jboom.Manoeuvre(duration=T))
         assert float(result.criterion) == pytest.approx(expected, abs=0.006)
 
 
@@ -71,7 +71,7 @@ def test_error_falls_with_the_number_of_control_points(n_control):
     subset of admissible motions), quickly."""
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(duration=1.0)
-    result = jboom.optimise_motion(params, manoeuvre, jboom.SplineSpace(n_control=n_control))
+    result = jboom.optimize_motion(params, manoeuvre, jboom.SplineSpace(n_control=n_control))
     reference = solve_rms_torque_bvp(
         inertia=16000.0,
         static_moment=41202.0,

@@ -61,5 +61,5 @@ def test_benchmark_criteria_smoke(tmp_path):
     simulated = report["cases"][1]
     assert simulated["jboom_duhamel_converged"]
     assert simulated["relative_difference_duhamel"] < 1e-8
-    # The anatomy times the first case's problem: its minimise takes the same iterations.
+    # The anatomy times the first case's problem: its minimize takes the same iterations.
     assert report["newton_anatomy"]["iterations"] == report["cases"][0]["jboom_iterations"]

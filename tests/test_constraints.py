@@ -164,11 +164,11 @@ def test_zero_residual_optimum_matches_slsqp(duration, frame_start, method):
     manoeuvre = jboom.Manoeuvre(A0, AT, duration)
     space = jboom.SplineSpace(n_control=20)
     ref = Reference(1e5, duration, frame_start)
-    free = jboom.optimise_motion(params, manoeuvre, space)
+    free = jboom.optimize_motion(params, manoeuvre, space)
     free_x = np.asarray(space.free_part(free.motion.coefficients))
     assert ref.residual_amplitude(free_x) > 0.05  # the unconstrained optimum violates it
 
-    result = jboom.optimise_motion(
+    result = jboom.optimize_motion(
         params,
         manoeuvre,
         space,
@@ -190,14 +190,14 @@ def test_bad_constraint_input():
     with pytest.raises(jboom.ParameterError, match="zero_residual"):
         jboom.MotionConstraints(zero_residual="yes")
     with pytest.raises(jboom.ParameterError, match="frame_start"):
-        jboom.optimise_motion(
+        jboom.optimize_motion(
             constraints=jboom.MotionConstraints(zero_residual=True), frame_start="rest"
         )
     criterion = jboom.WeightedCriterion({"torque": 1.0, "residual": 1.0}, frame_start="zero")
     with pytest.raises(jboom.ParameterError, match="contradicts"):
-        jboom.optimise_motion(criterion=criterion, frame_start="equilibrium")
+        jboom.optimize_motion(criterion=criterion, frame_start="equilibrium")
     with pytest.raises(jboom.ParameterError, match="MotionConstraints"):
-        jboom.optimise_motion(constraints={"zero_residual": True})
+        jboom.optimize_motion(constraints={"zero_residual": True})
 
 
 def _slsqp_from_quintic(ref, constraints, maxiter):
@@ -260,8 +260,8 @@ def test_speed_and_torque_bounds_match_slsqp(bounds):
     """Paper values, T = 1 s (unconstrained peaks: 58.8 deg/s, 104489 N m): each bound binds."""
     params, manoeuvre = jboom.BoomParameters(), jboom.Manoeuvre(A0, AT, 1.0)
     space = jboom.SplineSpace(n_control=20)
-    free = jboom.optimise_motion(params, manoeuvre, space)
-    result = jboom.optimise_motion(
+    free = jboom.optimize_motion(params, manoeuvre, space)
+    result = jboom.optimize_motion(
         params, manoeuvre, space, constraints=jboom.MotionConstraints(**bounds)
     )
     assert bool(result.converged)
@@ -328,7 +328,7 @@ def test_rod_force_bound_matches_slsqp():
     augmented Lagrangian through the diffrax simulation) agrees with SLSQP's."""
     params, manoeuvre = jboom.BoomParameters(), jboom.Manoeuvre(A0, AT, 1.0)
     space = jboom.SplineSpace(n_control=12)
-    free = jboom.optimise_motion(params, manoeuvre, space)
+    free = jboom.optimize_motion(params, manoeuvre, space)
     t = jnp.linspace(0.0, 1.0, 201)
     phi, _, _ = frame_on_grid(params, free.motion, t, "zero", jboom.SimulationSettings())
     peak = float(
@@ -343,7 +343,7 @@ def test_rod_force_bound_matches_slsqp():
         )
     )
     bound = 0.9 * peak
-    result = jboom.optimise_motion(
+    result = jboom.optimize_motion(
         params, manoeuvre, space, constraints=jboom.MotionConstraints(max_rod_force=bound)
     )
     assert bool(result.converged)
@@ -364,8 +364,8 @@ def test_monotone_zero_residual_long_move_satisfies_kkt_of_the_reference():
     manoeuvre = jboom.Manoeuvre(A0, AT, duration)
     constraints = jboom.MotionConstraints(zero_residual=True)
     space = jboom.SplineSpace(n_control=n, monotone=True)
-    free = jboom.optimise_motion(params, manoeuvre, jboom.SplineSpace(n_control=n))
-    result = jboom.optimise_motion(params, manoeuvre, space, constraints=constraints)
+    free = jboom.optimize_motion(params, manoeuvre, jboom.SplineSpace(n_control=n))
+    result = jboom.optimize_motion(params, manoeuvre, space, constraints=constraints)
     assert constraints.resolved_method(jboom.RMSTorque()) == "sqp"
     assert bool(result.converged)
     assert np.max(np.asarray(free.motion.coefficients)) > AT + np.deg2rad(1.0)

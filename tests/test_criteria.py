@@ -1,7 +1,7 @@
 """The comprehensive (torque-rate) criterion against its sixth-order Euler-Poisson problem.
 
 The Euler-Poisson equation is derived here with sympy's `euler_equations` and compared with the
-numpy form in `jboom.reference.bvp`, whose `solve_bvp` solution is the reference for the optimiser.
+numpy form in `jboom.reference.bvp`, whose `solve_bvp` solution is the reference for the optimizer.
 """
 
 import math
@@ -90,7 +90,7 @@ def references():
 def test_optimum_matches_sixth_order_bvp(references, T, delta, ends):
     reference = references[(T, delta, ends)]
     space = jboom.SplineSpace(n_control=30, degree=6, ends=ends)
-    result = jboom.optimise_motion(PAPER, jboom.Manoeuvre(A0, AT, T), space, TorqueRate(delta))
+    result = jboom.optimize_motion(PAPER, jboom.Manoeuvre(A0, AT, T), space, TorqueRate(delta))
     assert bool(result.converged)
     relative = (float(result.criterion) - reference.criterion) / reference.criterion
     # The spline space is a subset of the admissible motions: never below the optimum.
@@ -126,7 +126,7 @@ def test_spline_convergence_in_control_points_and_degree(references, ends):
     for degree in (5, 6):
         for n in sizes:
             space = jboom.SplineSpace(n_control=n, degree=degree, ends=ends)
-            result = jboom.optimise_motion(
+            result = jboom.optimize_motion(
                 PAPER, jboom.Manoeuvre(A0, AT, T), space, TorqueRate(delta)
             )
             errors[degree, n] = (float(result.criterion) - reference) / reference

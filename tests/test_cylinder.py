@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 import jboom
 from jboom._motion.bspline import clamped_knots
 from jboom._optim.augmented_lagrangian import ConstrainedSettings, augmented_lagrangian
-from jboom._optim.minimise import MinimiseSettings
+from jboom._optim.minimize import MinimizeSettings
 from jboom._problems.cylinder import (
     cylinder_end_angles,
     cylinder_measures,
@@ -161,7 +161,7 @@ def test_augmented_lagrangian_known_answer():
     def c(x):
         return jnp.stack([x[0] ** 2 + x[1] - 1])
 
-    settings = ConstrainedSettings(inner=MinimiseSettings(method="newton"), ctol=1e-12)
+    settings = ConstrainedSettings(inner=MinimizeSettings(method="newton"), ctol=1e-12)
     out = augmented_lagrangian(f, c, jnp.zeros(2), settings)
     ref = minimize(
         lambda x: f(x),
@@ -258,7 +258,7 @@ def test_jboom_simulation_of_the_transcription_optimum():
     assert float(sim.residual_amplitude) < 1e-4 * d
 
 
-# The cylinder-mode optimum (jboom.optimise_cylinder_motion) against the reference ----------
+# The cylinder-mode optimum (jboom.optimize_cylinder_motion) against the reference ----------
 
 
 def _check_round_trip(result, params):
@@ -293,7 +293,7 @@ def test_cylinder_optimum_matches_casadi(duration, stiffness, n_control):
     params = jboom.BoomParameters(stiffness=stiffness)
     manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), duration)
     space = None if n_control is None else jboom.SplineSpace(n_control=n_control)
-    result = jboom.optimise_cylinder_motion(params, manoeuvre, space)
+    result = jboom.optimize_cylinder_motion(params, manoeuvre, space)
     reference = CONVERGED[duration, stiffness]
     assert bool(result.converged)
     assert float(result.violation) <= 1e-9
@@ -303,14 +303,14 @@ def test_cylinder_optimum_matches_casadi(duration, stiffness, n_control):
     _check_round_trip(result, params)
 
 
-def test_cylinder_optimiser_bad_input():
+def test_cylinder_optimizer_bad_input():
     params = jboom.BoomParameters()
     with pytest.raises(jboom.ParameterError, match="zero_residual=True"):
-        jboom.optimise_cylinder_motion(params, constraints=jboom.MotionConstraints())
+        jboom.optimize_cylinder_motion(params, constraints=jboom.MotionConstraints())
     with pytest.raises(jboom.ParameterError, match="c=5000 N/m"):
-        jboom.optimise_cylinder_motion(jboom.BoomParameters(stiffness=5e3))
+        jboom.optimize_cylinder_motion(jboom.BoomParameters(stiffness=5e3))
     with pytest.raises(jboom.ParameterError, match="intervals_per_period"):
-        jboom.optimise_cylinder_motion(params, intervals_per_period=1)
+        jboom.optimize_cylinder_motion(params, intervals_per_period=1)
 
 
 #: The torque-rate criterion's cylinder-mode optimum, delta = 0.01 s, T = 1 s, paper values:
@@ -323,7 +323,7 @@ CONVERGED_RATE_T1 = 50470.4906
 def test_cylinder_torque_rate_optimum_matches_casadi():
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 1.0)
-    result = jboom.optimise_cylinder_motion(params, manoeuvre, criterion=jboom.TorqueRate(0.01))
+    result = jboom.optimize_cylinder_motion(params, manoeuvre, criterion=jboom.TorqueRate(0.01))
     assert bool(result.converged)
     assert float(result.violation) <= 1e-9
     np.testing.assert_allclose(float(result.criterion), CONVERGED_RATE_T1, rtol=1e-5)
@@ -344,7 +344,7 @@ def test_cylinder_torque_rate_smooth_ends_long_move_matches_casadi():
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 3.0)
     space = jboom.SplineSpace(n_control=196, ends="smooth")
-    result = jboom.optimise_cylinder_motion(params, manoeuvre, space, jboom.TorqueRate(0.1))
+    result = jboom.optimize_cylinder_motion(params, manoeuvre, space, jboom.TorqueRate(0.1))
     assert bool(result.converged)
     assert float(result.violation) <= 1e-9
     np.testing.assert_allclose(float(result.criterion), CONVERGED_RATE_T3_SMOOTH, rtol=1e-5)
@@ -408,16 +408,16 @@ def test_cylinder_figures_smoke(tmp_path):
 def test_monotone_long_move_never_passes_the_target():
     """Long move (T = 5 s, paper values) in cylinder mode. Without `monotone` the optimal boom
     angle overshoots 85 deg by more than 2 deg; with it the boom's angle alpha = psi + phi never
-    passes 85 deg: exactly for the optimised spline (convex hull), and for the command psi(t)
+    passes 85 deg: exactly for the optimized spline (convex hull), and for the command psi(t)
     run open-loop through scipy's DOP853 (`_reference`) to within the command's fitting error.
     The cylinder itself (psi) does reverse: it absorbs the frame's oscillation."""
     params = jboom.BoomParameters()
     manoeuvre = jboom.Manoeuvre(np.deg2rad(45.0), np.deg2rad(85.0), 5.0)
     target = float(manoeuvre.alpha_end)
-    free = jboom.optimise_cylinder_motion(params, manoeuvre)
+    free = jboom.optimize_cylinder_motion(params, manoeuvre)
     n = int(free.motion.n_control)
     space = jboom.SplineSpace(n_control=n, monotone=True)
-    mono = jboom.optimise_cylinder_motion(params, manoeuvre, space)
+    mono = jboom.optimize_cylinder_motion(params, manoeuvre, space)
     assert bool(free.converged) and bool(mono.converged)
     assert float(mono.residual_amplitude) <= 1e-9
     t = np.linspace(0.0, 5.0, 50_001)

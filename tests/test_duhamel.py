@@ -164,7 +164,7 @@ def test_zero_residual_sqp_with_duhamel_satisfies_kkt_of_the_reference():
     results = {}
     for name, simulation in (("duhamel", settings), ("dopri8", None)):
         constraints = jboom.MotionConstraints(zero_residual=True, simulation=simulation)
-        results[name] = jboom.optimise_motion(
+        results[name] = jboom.optimize_motion(
             params, manoeuvre, space, constraints=constraints, frame_start="equilibrium"
         )
     x = np.asarray(space.free_part(results["duhamel"].motion.coefficients))
@@ -215,7 +215,7 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
         broadcast_batch(jboom.Manoeuvre(), stiffness.size),
         space,
         criterion,
-        jboom.MinimiseSettings(gtol=1e-6),
+        jboom.MinimizeSettings(gtol=1e-6),
         FrameSettings(max_steps=1024),
     )
     assert np.all(np.asarray(batched.converged))

@@ -36,7 +36,7 @@ def test_paper_figures_smoke(tmp_path):
     for row in agreement:
         # SMOKE uses 12 control points and a loose BVP; still a close match.
         assert row["rms_relative_error"] < 1e-6
-        assert row["optimiser_converged"]
+        assert row["optimizer_converged"]
     config = json.loads((out / "config.json").read_text())
     assert config["smoke"] is True
     assert "git_revision" in json.loads((out / "provenance.json").read_text())

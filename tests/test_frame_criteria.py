@@ -1,6 +1,6 @@
 """Frame-dependent criterion terms (deflection, residual vibration, rod force) against
 independent scipy references, their gradients against finite differences, the hold phase
-against the closed-form residual amplitude, and the weighted criterion in the optimiser."""
+against the closed-form residual amplitude, and the weighted criterion in the optimizer."""
 
 import math
 
@@ -144,7 +144,7 @@ def test_optimum_of_a_frame_term_has_its_implicit_derivative():
     space = jboom.SplineSpace(n_control=8)
     manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
     criterion = WeightedCriterion({"torque": 1.0, "deflection": 1.0}, simulation=FIXED)
-    settings = jboom.MinimiseSettings(gtol=1e-12, max_iterations=400)
+    settings = jboom.MinimizeSettings(gtol=1e-12, max_iterations=400)
 
     @jax.jit
     def optimum(stiffness):
@@ -163,7 +163,7 @@ def test_optimum_of_a_frame_term_has_its_implicit_derivative():
 def test_closed_form_residual_amplitude_matches_simulated_hold():
     """After a smooth optimum (small oscillation), the simulated free oscillation in the hold
     phase has the closed-form amplitude A_res (the boom held still by the static torque)."""
-    result = jboom.optimise_motion(PAPER, jboom.Manoeuvre(A0, AT, 1.0))
+    result = jboom.optimize_motion(PAPER, jboom.Manoeuvre(A0, AT, 1.0))
     n_save, n_hold = 201, 8001
     sim = jboom.simulate(
         PAPER, result.motion, frame_start="equilibrium", n_save=n_save, hold=0.5, n_hold=n_hold
@@ -186,12 +186,12 @@ def test_residual_penalty_drives_the_residual_vibration_down():
     """Weighting the residual amplitude removes the vibration left after the optimum of the
     RMS torque at almost no cost in RMS torque (L-BFGS through the simulation)."""
     manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
-    plain = jboom.optimise_motion(PAPER, manoeuvre, SPACE)
+    plain = jboom.optimize_motion(PAPER, manoeuvre, SPACE)
     criterion = WeightedCriterion(
         {"torque": 1.0, "residual": 100.0}, frame_start="equilibrium", simulation=FIXED
     )
-    result = jboom.optimise_motion(
-        PAPER, manoeuvre, SPACE, criterion, jboom.MinimiseSettings(gtol=1e-6)
+    result = jboom.optimize_motion(
+        PAPER, manoeuvre, SPACE, criterion, jboom.MinimizeSettings(gtol=1e-6)
     )
     assert bool(result.converged)
     terms = eqx.filter_jit(criterion_terms)

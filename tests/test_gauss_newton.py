@@ -13,7 +13,7 @@ import pytest
 from scipy_frame import reference
 
 import jboom
-import jboom._problems.boom as optimise_module
+import jboom._problems.boom as optimize_module
 from jboom._problems.gauss_newton import residual_gauss_newton, residual_only
 
 SPACE = jboom.SplineSpace(n_control=10)
@@ -61,9 +61,9 @@ def test_gradient_matches_finite_differences():
 @pytest.fixture(scope="module")
 def optima(monkeypatch_module):
     params, man = jboom.BoomParameters(stiffness=STIFFNESS), jboom.Manoeuvre()
-    settings = jboom.MinimiseSettings(gtol=1e-8)
+    settings = jboom.MinimizeSettings(gtol=1e-8)
     newton = eqx.filter_jit(jboom.solve_motion)(params, man, SPACE, _criterion(), settings)
-    monkeypatch_module.setattr(optimise_module, "residual_only", lambda criterion: False)
+    monkeypatch_module.setattr(optimize_module, "residual_only", lambda criterion: False)
     lbfgs = eqx.filter_jit(jboom.solve_motion)(
         params, man, SPACE, _criterion(), dataclasses.replace(settings, gtol=1e-7)
     )

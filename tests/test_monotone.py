@@ -1,6 +1,6 @@
 """Monotone motion (no reverse motion): the parametrisation's image, the long-move case
 (T = 5 s) that overshoots without it, and the constrained optimum against an independent
-SLSQP transcription of the same problem (scipy's B-spline, quadrature and optimiser)."""
+SLSQP transcription of the same problem (scipy's B-spline, quadrature and optimizer)."""
 
 import json
 
@@ -61,8 +61,8 @@ def test_free_part_inverts_assemble_inside_the_simplex():
 
 
 def test_long_move_overshoots_without_and_never_passes_the_target_with_monotone():
-    free = jboom.optimise_motion(PAPER, LONG, jboom.SplineSpace(n_control=20))
-    mono = jboom.optimise_motion(PAPER, LONG, jboom.SplineSpace(n_control=20, monotone=True))
+    free = jboom.optimize_motion(PAPER, LONG, jboom.SplineSpace(n_control=20))
+    mono = jboom.optimize_motion(PAPER, LONG, jboom.SplineSpace(n_control=20, monotone=True))
     assert bool(free.converged) and bool(mono.converged)
     alpha_free, _ = _fine(free.motion)
     alpha, alpha_dot = _fine(mono.motion)
@@ -126,7 +126,7 @@ def _slsqp_reference(n, degree, duration, k=2):
 def test_monotone_optimum_matches_an_independent_slsqp_transcription():
     n = 20  # the space of the long-move test: one compilation for both
     expected, coefficients = _slsqp_reference(n, 5, 5.0)
-    result = jboom.optimise_motion(PAPER, LONG, jboom.SplineSpace(n_control=n, monotone=True))
+    result = jboom.optimize_motion(PAPER, LONG, jboom.SplineSpace(n_control=n, monotone=True))
     assert bool(result.converged)
     assert float(result.criterion) == pytest.approx(expected, rel=1e-9)
     np.testing.assert_allclose(np.asarray(result.motion.coefficients), coefficients, atol=2e-5)
@@ -144,7 +144,7 @@ def test_monotone_optimum_is_above_the_bvp_and_converges_in_n():
     )
     values = []
     for n in (12, 24, 48):
-        r = jboom.optimise_motion(PAPER, LONG, jboom.SplineSpace(n_control=n, monotone=True))
+        r = jboom.optimize_motion(PAPER, LONG, jboom.SplineSpace(n_control=n, monotone=True))
         assert bool(r.converged)
         values.append(float(r.criterion))
     assert all(v > bvp.rms_torque for v in values)
@@ -154,7 +154,7 @@ def test_monotone_optimum_is_above_the_bvp_and_converges_in_n():
 def test_inactive_constraint_changes_nothing():
     """For T = 1 s the unconstrained optimum is already monotone: both give the BVP value."""
     manoeuvre = jboom.Manoeuvre(A0, AT, 1.0)
-    mono = jboom.optimise_motion(PAPER, manoeuvre, jboom.SplineSpace(monotone=True))
+    mono = jboom.optimize_motion(PAPER, manoeuvre, jboom.SplineSpace(monotone=True))
     bvp = solve_rms_torque_bvp(
         inertia=J, static_moment=S, duration=1.0, alpha_start=A0, alpha_end=AT
     )
@@ -180,7 +180,7 @@ def test_gradient_in_z_matches_finite_differences():
 
 def test_smooth_ends_monotone_long_move():
     space = jboom.SplineSpace(n_control=20, ends="smooth", monotone=True)
-    result = jboom.optimise_motion(PAPER, LONG, space, jboom.TorqueRate(0.05))
+    result = jboom.optimize_motion(PAPER, LONG, space, jboom.TorqueRate(0.05))
     assert bool(result.converged)
     alpha, alpha_dot = _fine(result.motion)
     assert alpha.max() <= AT + 1e-12 and alpha_dot.min() >= -1e-12

@@ -174,7 +174,7 @@ def test_sweep_takes_the_options_of_optimize_as_fixed_values():
     space = config.space()
     assert (space.ends, space.degree, space.monotone, space.n_control) == ("smooth", 6, True, 14)
     assert float(config.criterion().rate_weight) == 0.1
-    settings = config.minimise_settings()
+    settings = config.minimize_settings()
     assert (settings.gtol, settings.max_iterations) == (1e-9, 50)
     params, _ = config.batch()
     assert params.boom_inertia.tolist() == [1700.0, 1700.0]

@@ -129,15 +129,15 @@ def test_with_stiffness_replaces_only_the_stiffness():
     assert float(changed.frame_spring_stiffness) == pytest.approx(8e6, rel=1e-15)
 
 
-@pytest.mark.slow  # about 2 min: two L-BFGS optimisations through the vmapped simulation
+@pytest.mark.slow  # about 2 min: two L-BFGS optimizations through the vmapped simulation
 def test_robust_optimum_beats_the_nominal_over_the_sample():
     """The mean-robust optimum has a lower sample mean than the nominal optimum at c0, and the
     nominal a lower loss at c0 than the robust one (each evaluated by single solves)."""
     c0 = 3e4
-    settings = jboom.MinimiseSettings(gtol=1e-6)
+    settings = jboom.MinimizeSettings(gtol=1e-6)
     params = jboom.BoomParameters(stiffness=c0)
-    nominal = jboom.optimise_motion(params, MANOEUVRE, SPACE, BASE, settings)
-    robust = jboom.optimise_motion(
+    nominal = jboom.optimize_motion(params, MANOEUVRE, SPACE, BASE, settings)
+    robust = jboom.optimize_motion(
         params, MANOEUVRE, SPACE, jboom.RobustCriterion(BASE, SAMPLE), settings
     )
     assert bool(nominal.converged) and bool(robust.converged)

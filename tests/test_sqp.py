@@ -175,7 +175,7 @@ def test_constraint_jacobian_matches_dop853(jacobian):
 
 
 def _both(params, duration, n_control):
-    """(SQP result, criterion), (augmented Lagrangian OptimisationResult) for the
+    """(SQP result, criterion), (augmented Lagrangian OptimizationResult) for the
     zero-residual problem, frame from equilibrium, RMS torque."""
     manoeuvre = jboom.Manoeuvre(A0, AT, duration)
     space = jboom.SplineSpace(n_control=n_control)
@@ -190,7 +190,7 @@ def _both(params, duration, n_control):
         return out, criterion.from_loss(params, out.value)
 
     ours, value = solve(params, manoeuvre)
-    al = jboom.optimise_motion(
+    al = jboom.optimize_motion(
         params,
         manoeuvre,
         space,
@@ -250,15 +250,15 @@ def test_sqp_method_refuses_a_simulated_criterion():
     )
     constraints = jboom.MotionConstraints(zero_residual=True, method="sqp")
     with pytest.raises(jboom.ParameterError, match="without a simulated term"):
-        jboom.optimise_motion(criterion=criterion, constraints=constraints)
+        jboom.optimize_motion(criterion=criterion, constraints=constraints)
 
 
 @pytest.mark.heavy
-def test_optimise_motion_with_sqp_matches_slsqp():
+def test_optimize_motion_with_sqp_matches_slsqp():
     """The public route, `MotionConstraints(method="sqp")`: soft base, T = 1 s, 20 control
     points, against the SLSQP + DOP853 reference on the same spline (docs/constraints.md)."""
     params = jboom.BoomParameters(stiffness=1e5)
-    out = jboom.optimise_motion(
+    out = jboom.optimize_motion(
         params,
         jboom.Manoeuvre(A0, AT, 1.0),
         jboom.SplineSpace(n_control=20),

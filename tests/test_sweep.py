@@ -1,4 +1,4 @@
-"""Batched optimisation: every lane equals the same problem solved alone; the frame's measures
+"""Batched optimization: every lane equals the same problem solved alone; the frame's measures
 agree with an independent adaptive simulation; sharding over 4 (host) devices changes nothing."""
 
 import json
@@ -46,10 +46,10 @@ def batched():
     return solve_batch(params, manoeuvre, space=SPACE, frame=FRAME)
 
 
-def test_each_lane_equals_its_single_optimisation(batched):
+def test_each_lane_equals_its_single_optimization(batched):
     assert np.all(np.asarray(batched.converged))
     for i in range(len(DURATIONS)):
-        single = jboom.optimise_motion(*_lane(i), SPACE)
+        single = jboom.optimize_motion(*_lane(i), SPACE)
         assert bool(single.converged)
         assert float(batched.criterion[i]) == pytest.approx(float(single.criterion), rel=1e-9)
         np.testing.assert_allclose(

@@ -48,7 +48,7 @@ def test_json_summary_and_dataset(sweep_1d):
     assert ds.attrs["config_hash"] == summary["config_hash"]
     assert json.loads(ds.attrs["provenance"])["packages"]["jax"]
     # the optimum does not depend on c in boom mode; it equals the single solve
-    single = jboom.optimise_motion(space=jboom.SplineSpace(n_control=12))
+    single = jboom.optimize_motion(space=jboom.SplineSpace(n_control=12))
     np.testing.assert_allclose(ds["criterion"].values, float(single.criterion), rtol=1e-9)
     # a stiffer base oscillates less
     assert np.all(np.diff(ds["residual_amplitude"].values) < 0)
@@ -92,7 +92,7 @@ def test_config_file_two_parameters_heatmap(tmp_path):
     ds = load_sweep(out)
     assert ds["criterion"].dims == ("stiffness", "payload_mass")
     assert json.loads(ds.attrs["config"])["fixed"]["alpha_end"] == 80.0  # option overrides file
-    single = jboom.optimise_motion(
+    single = jboom.optimize_motion(
         jboom.BoomParameters(payload_mass=0.0),
         jboom.Manoeuvre(alpha_end=np.deg2rad(80.0)),
         jboom.SplineSpace(n_control=12),

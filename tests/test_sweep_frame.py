@@ -1,4 +1,4 @@
-"""Batched optimisation of a stiffness-dependent (frame-simulating) criterion: every lane equals
+"""Batched optimization of a stiffness-dependent (frame-simulating) criterion: every lane equals
 the same problem solved alone, on one device and sharded over 4 host devices, and each optimum's
 criterion agrees with an independent scipy evaluation (DOP853 simulation of the frame)."""
 
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.slow  # each compiled program takes about a minute on t
 
 STIFFNESS = np.array([2e5, 5e5, 1.2e6])
 SPACE = jboom.SplineSpace(n_control=10)
-SETTINGS = jboom.MinimiseSettings(gtol=1e-6)  # as `jboom optimize` for simulated terms
+SETTINGS = jboom.MinimizeSettings(gtol=1e-6)  # as `jboom optimize` for simulated terms
 FRAME = FrameSettings(max_steps=1024)
 WEIGHTS = {"torque": 1.0, "residual": 1.0}
 
@@ -106,7 +106,7 @@ SHARDED = textwrap.dedent(
         broadcast_batch(jboom.Manoeuvre(), stiffness.size),
         jboom.SplineSpace(n_control=10),
         criterion,
-        jboom.MinimiseSettings(gtol=1e-6),
+        jboom.MinimizeSettings(gtol=1e-6),
         FrameSettings(max_steps=1024),
     )
     print(json.dumps([np.asarray(r.criterion).tolist(), np.asarray(r.status).tolist()]))

@@ -1,5 +1,5 @@
 """Constraints on a boom-mode motion: what they are, how they are scaled, how far a motion
-violates them. `jboom.optimise_motion(..., constraints=MotionConstraints(...))` imposes them
+violates them. `jboom.optimize_motion(..., constraints=MotionConstraints(...))` imposes them
 by the augmented Lagrangian of `jboom._optim.augmented_lagrangian` or the SQP of
 `jboom._optim.sqp`.
 
@@ -22,8 +22,8 @@ $|F_1| \\le F_{max}$ (eq. 3, with $\\psi = \\alpha - \\varphi$ from the simulati
 $\\pm\\dot\\alpha(t_i)/v - 1 \\le 0$ (and likewise for $M$, $F_1$), so that the solver's `ctol`
 is a relative excess. Between grid points a smooth quantity $q$ can exceed its grid maximum by
 at most $h^2 \\max|\\ddot q|/8$ ($h = T/(n-1)$; the parabola through a peak):
-`optimise_motion` therefore checks every bound again on a grid ten times finer and reports
-the excess it finds there (`ConstraintViolation.*_fine`), raising `OptimisationError` when it
+`optimize_motion` therefore checks every bound again on a grid ten times finer and reports
+the excess it finds there (`ConstraintViolation.*_fine`), raising `OptimizationError` when it
 is above `fine_tolerance` (relative).
 
 **Infeasible bounds** that no motion can satisfy are detected before solving
@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import OptimisationError, ParameterError
+from .._errors import OptimizationError, ParameterError
 from .._model.dynamics import (
     boom_torque,
     frame_natural_frequency,
@@ -51,7 +51,7 @@ from .._model.dynamics import (
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre
 from .._optim.augmented_lagrangian import ConstrainedSettings
-from .._optim.minimise import MinimiseSettings
+from .._optim.minimize import MinimizeSettings
 from .._simulation.frame import (
     SimulationSettings,
     boom_torque_along,
@@ -78,7 +78,7 @@ __all__ = [
 #: relative in the criterion) and a scaled violation of at most 1e-9 (for the zero-residual
 #: condition, $A_{res} \\le 10^{-9} d$, i.e. 2e-11 rad at the paper's stiffness).
 MOTION_CONSTRAINED = ConstrainedSettings(
-    inner=MinimiseSettings(method="lbfgs", gtol=1e-7, max_iterations=300),
+    inner=MinimizeSettings(method="lbfgs", gtol=1e-7, max_iterations=300),
     ctol=1e-9,
     max_outer=30,
 )
@@ -110,9 +110,9 @@ class MotionConstraints(eqx.Module):
       $|M|$, $|F_1|$, array leaves (batchable); `None` for no bound. Positive.
     - `n_grid` (static): points of the time grid on which the bounds are imposed.
     - `fine_tolerance` (static): the largest relative excess over a bound that
-      `optimise_motion` accepts on the ten-times finer check grid.
+      `optimize_motion` accepts on the ten-times finer check grid.
     - `simulation` (static): `SimulationSettings` of the frame simulation in the constraint.
-      `None` (default): `optimise_motion` picks equal Dopri8 steps, 40 per frame period
+      `None` (default): `optimize_motion` picks equal Dopri8 steps, 40 per frame period
       (`jboom.fixed_steps_for`), which make the constraint a smooth function of the motion;
       inside `solve_motion`, `None` means the adaptive default `SimulationSettings()`.
     - `solver` (static): the `ConstrainedSettings` of the augmented Lagrangian
@@ -220,7 +220,7 @@ class ConstraintViolation(eqx.Module):
     - `speed` (rad/s), `torque` (N m), `rod_force` (N): the largest excess of
       $|\\dot\\alpha|$, $|M|$, $|F_1|$ over its bound on the constraint grid (0 if within);
     - `speed_fine`, `torque_fine`, `rod_force_fine`: the same on the ten-times finer check
-      grid of `optimise_motion` (NaN from the pure `solve_constrained_motion`);
+      grid of `optimize_motion` (NaN from the pure `solve_constrained_motion`);
     - `scaled`: the solver's violation $\\max(\\lVert c\\rVert_2, \\max_i \\max(g_i, 0))$ of the
       scaled constraints, which it drives below its `ctol`.
     """
@@ -295,7 +295,7 @@ def bound_excess(constraints: MotionConstraints, values: dict) -> dict:
 
 
 def check_feasible(params: BoomParameters, manoeuvre: Manoeuvre, constraints: MotionConstraints):
-    """Raise `OptimisationError` for bounds no motion can satisfy (concrete values): a
+    """Raise `OptimizationError` for bounds no motion can satisfy (concrete values): a
     `max_speed` below the mean speed $|\\alpha_T - \\alpha_0|/T$ (the speed's mean over the
     move is that, so its maximum is at least that), a `max_torque` below the holding torque
     $S|\\cos\\alpha|$ at either end, or a `max_rod_force` below the holding rod force at either
@@ -307,7 +307,7 @@ def check_feasible(params: BoomParameters, manoeuvre: Manoeuvre, constraints: Mo
     if "speed" in bounds:
         mean = np.abs(a1 - a0) / T
         if np.any(bounds["speed"] < mean):
-            raise OptimisationError(
+            raise OptimizationError(
                 f"infeasible constraints: max_speed {np.rad2deg(bounds['speed'])} deg/s is below "
                 f"the mean speed |alpha_T - alpha_0|/T = {np.rad2deg(mean)} deg/s that any "
                 "motion of this duration needs. Raise the bound or lengthen the move."
@@ -316,7 +316,7 @@ def check_feasible(params: BoomParameters, manoeuvre: Manoeuvre, constraints: Mo
     if "torque" in bounds:
         held = np.max(np.abs(np.asarray(holding_torque(params, ends))))
         if np.any(bounds["torque"] < held):
-            raise OptimisationError(
+            raise OptimizationError(
                 f"infeasible constraints: max_torque {bounds['torque']} N m is below the "
                 f"torque {held:.6g} N m that holds the boom at rest at an end of the move. "
                 "Raise the bound."
@@ -325,7 +325,7 @@ def check_feasible(params: BoomParameters, manoeuvre: Manoeuvre, constraints: Mo
         psi = ends - np.asarray(static_frame_angle(params, ends))
         force = np.abs(np.asarray(rod_force(params, holding_torque(params, ends), psi)))
         if np.any(bounds["rod_force"] < np.max(force)):
-            raise OptimisationError(
+            raise OptimizationError(
                 f"infeasible constraints: max_rod_force {bounds['rod_force']} N is below the "
                 f"rod force {np.max(force):.6g} N that holds the boom at rest at an end of the "
                 "move. Raise the bound."

@@ -104,7 +104,7 @@ def _nonnegative_array(name, value, hint=""):
 
 class RMSTorque(eqx.Module):
     """The RMS drive torque (eq. 5), N m. `loss` is its square over $S^2$ (dimensionless, of
-    order one), which is what the optimiser minimises (same minimiser, better scaled)."""
+    order one), which is what the optimizer minimizes (same minimizer, better scaled)."""
 
     quadrature_order: int = eqx.field(static=True, default=8)
 
@@ -187,7 +187,7 @@ class WeightedCriterion(eqx.Module):
       peak it is at most that, never below the grid maximum).
     - `quadrature_order`: Gauss-Legendre points per knot interval for the torque terms.
 
-    **Optimisation:** with a simulated term in the loss, `solve_motion` uses preconditioned
+    **Optimization:** with a simulated term in the loss, `solve_motion` uses preconditioned
     L-BFGS with the Hessian of `preconditioner_loss` (the torque terms, simulation-free): the
     gradient comes from one forward sensitivity integration, the Hessian would need a
     second-order one at every iterate.
@@ -292,7 +292,7 @@ class WeightedCriterion(eqx.Module):
             if "peak_rod_force" in self.weights:
                 force = frame.rod_force / scales["peak_rod_force"]
                 out["peak_rod_force"] = _smooth_max_abs(force, self.sharpness) ** 2
-            # A failed simulation makes the loss NaN: the optimiser reports DIVERGED.
+            # A failed simulation makes the loss NaN: the optimizer reports DIVERGED.
             nan = jnp.where(frame.succeeded, 0.0, jnp.nan)
             out = {name: value + nan for name, value in out.items()}
         return out

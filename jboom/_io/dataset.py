@@ -3,7 +3,7 @@
 Dimensions are the swept parameters (coordinates: their values, in the user's units, with a
 `spacing` attribute), plus `control` (spline control points) and `time_fraction` (t/T, when
 trajectories are saved). Variables: the criterion and the frame's measures (angles in
-degrees), the optimiser's status and the flags. Attributes: the configuration (JSON), its hash,
+degrees), the optimizer's status and the flags. Attributes: the configuration (JSON), its hash,
 the provenance (JSON) and the jboom version.
 """
 
@@ -40,8 +40,8 @@ VARIABLES = {
     ),
     "psi_min": ("psi_min", _DEG, "deg", "min relative angle psi = alpha - phi"),
     "psi_max": ("psi_max", _DEG, "deg", "max relative angle psi"),
-    "status": ("status", None, "", "optimiser status (0 converged, 1 max iterations, ...)"),
-    "iterations": ("iterations", None, "", "optimiser iterations"),
+    "status": ("status", None, "", "optimizer status (0 converged, 1 max iterations, ...)"),
+    "iterations": ("iterations", None, "", "optimizer iterations"),
     "decrement": ("decrement", None, "", "final Newton decrement"),
     "frame_steps": ("frame_steps", None, "", "equal Dopri8 steps of the frame simulation"),
     "frame_ok": ("frame_ok", None, "", "frame simulation succeeded with finite values"),
@@ -53,7 +53,7 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
     """The `xarray.Dataset` of a finished sweep from its per-point `fields` (flat, C order)."""
     import xarray as xr
 
-    from .._optim.minimise import Status
+    from .._optim.minimize import Status
     from .._problems.schema import OPTIONS
 
     dims = [a.name for a in config.axes]
@@ -71,7 +71,7 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
     data["converged"] = (
         dims,
         (fields["status"] == Status.CONVERGED).reshape(shape),
-        {"long_name": "optimiser converged"},
+        {"long_name": "optimizer converged"},
     )
     data["control_points"] = (
         [*dims, "control"],

@@ -56,7 +56,7 @@ OVERVIEW_PANELS = (
 
 def overview_figure(arrays: dict[str, np.ndarray], title: str = ""):
     """Eight panels: α, α', α'', M, φ, ψ, F1 against time (the paper's Figs. 2-8) and the
-    optimiser's convergence (the Newton decrement after each iteration)."""
+    optimizer's convergence (the Newton decrement after each iteration)."""
     plt = pyplot()
     fig, axes = plt.subplots(4, 2, figsize=(10, 11))
     for ax, (name, scale, label) in zip(axes.flat, OVERVIEW_PANELS, strict=False):

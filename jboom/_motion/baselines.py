@@ -7,7 +7,7 @@ with $P$ the unit profile clamped to $P = 0$ before 0 and $P = 1$ after 1:
 
 - **cubic**: $P(u) = 3u^2 - 2u^3$ (one impulse, $T_b = T$): $\dot\alpha = 0$ at the ends but
   $\ddot\alpha$ jumps from 0 to $6\Delta/T^2$, so the torque jumps at the start and the end;
-- **quintic**: $P(u) = 10u^3 - 15u^4 + 6u^5$ ($\ddot\alpha = 0$ at the ends too: the optimiser's
+- **quintic**: $P(u) = 10u^3 - 15u^4 + 6u^5$ ($\ddot\alpha = 0$ at the ends too: the optimizer's
   default start);
 - **ZV / ZVD input shaping** (Singer & Seering): the quintic of duration $T_b = T - L$ convolved
   with the shaper's impulses, so the whole move still takes $T$. For the undamped frame of

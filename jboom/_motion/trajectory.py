@@ -29,7 +29,7 @@ stretch at an end). At a constrained optimum with strict complementarity the mul
 $\\mu_j > 0$ of an active $d_j \\ge 0$ becomes the curvature $2\\mu_j\\Delta/\\lVert z\\rVert^2 > 0$ in
 $z_j$, so the minimum in $z$ is non-degenerate and Newton's method keeps its quadratic
 convergence (no bounds, no active set). The loss is invariant under $z \\to \\lambda z$: the
-optimiser adds $(\\lVert z\\rVert^2 - 1)^2$, which pins the scale without moving the minimiser.
+optimizer adds $(\\lVert z\\rVert^2 - 1)^2$, which pins the scale without moving the minimizer.
 Stationary points with some $z_j = 0$ and the wrong multiplier sign are saddles; starting
 inside the simplex (every $d_j > 0$, see `free_part`) the descent method does not stop there.
 """
@@ -76,7 +76,7 @@ class Manoeuvre(eqx.Module):
         if a0 is not None and a1 is not None and np.any(a0 == a1):
             raise ParameterError(
                 f"alpha_start and alpha_end are equal ({np.rad2deg(a0)!r} deg): there is no "
-                "motion to optimise. Give different start and end angles."
+                "motion to optimize. Give different start and end angles."
             )
 
 
@@ -126,7 +126,7 @@ class SplineSpace:
 
     @property
     def n_free(self) -> int:
-        """Length of the `free` vector the optimiser works on: the $n - 2k$ free control
+        """Length of the `free` vector the optimizer works on: the $n - 2k$ free control
         points, or the $n - 2k + 1$ increment parameters $z$ of a monotone space."""
         return self.n_interior + (1 if self.monotone else 0)
 
@@ -146,8 +146,8 @@ class SplineSpace:
 
     def scale_penalty(self, free):
         """$(\\lVert z\\rVert^2 - 1)^2$ for a monotone space (zero otherwise): added to the loss
-        by the optimiser to remove the scale invariance of $z$; it does not move the
-        minimiser."""
+        by the optimizer to remove the scale invariance of $z$; it does not move the
+        minimizer."""
         if not self.monotone:
             return jnp.zeros((), dtype=jnp.asarray(free).dtype)
         return (jnp.sum(jnp.asarray(free) ** 2) - 1.0) ** 2
@@ -184,7 +184,7 @@ class SplineSpace:
     def initial_coefficients(self, alpha_start, alpha_end):
         """Control points of the quintic rest-to-rest motion
         $\\alpha_0 + (\\alpha_T - \\alpha_0)(10 s^3 - 15 s^4 + 6 s^5)$ (exact for degree >= 5,
-        a least-squares fit otherwise): the optimiser's default starting point."""
+        a least-squares fit otherwise): the optimizer's default starting point."""
         unit = jnp.asarray(_unit_profile_coefficients(self))
         return alpha_start + (alpha_end - alpha_start) * unit
 

@@ -1,12 +1,12 @@
-"""Equality and inequality constraints on top of `jboom.minimise`: the augmented Lagrangian
+"""Equality and inequality constraints on top of `jboom.minimize`: the augmented Lagrangian
 method.
 
 For $\\min f(x)$ subject to $c(x) = 0$ ($c: \\mathbb R^n \\to \\mathbb R^m$, $m$ small) and
-$g(x) \\le 0$ ($g: \\mathbb R^n \\to \\mathbb R^p$, optional), each outer iteration minimises the
+$g(x) \\le 0$ ($g: \\mathbb R^n \\to \\mathbb R^p$, optional), each outer iteration minimizes the
 Powell-Hestenes-Rockafellar (PHR) augmented Lagrangian
 $$\\mathcal L_\\mu(x, \\lambda, \\nu) = f(x) + \\lambda^\\top c(x) + \\tfrac{\\mu}{2}\\lVert c(x)\\rVert^2
 + \\frac{1}{2\\mu}\\sum_{i=1}^p \\big(\\max(0, \\nu_i + \\mu g_i(x))^2 - \\nu_i^2\\big)$$
-over $x$ (an inner `minimise`, warm-started; $\\mathcal L_\\mu$ is once continuously
+over $x$ (an inner `minimize`, warm-started; $\\mathcal L_\\mu$ is once continuously
 differentiable in $x$), then updates the multipliers
 $\\lambda \\leftarrow \\lambda + \\mu\\,c(x)$, $\\nu \\leftarrow \\max(0, \\nu + \\mu\\,g(x))$ and, when the
 measure
@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 
 from .._errors import ParameterError
-from .minimise import MinimiseSettings, Status, minimise
+from .minimize import MinimizeSettings, Status, minimize
 
 __all__ = ["ConstrainedResult", "ConstrainedSettings", "augmented_lagrangian"]
 
@@ -50,14 +50,14 @@ __all__ = ["ConstrainedResult", "ConstrainedSettings", "augmented_lagrangian"]
 class ConstrainedSettings(eqx.Module):
     """Settings of `augmented_lagrangian` (static).
 
-    - `inner`: the `MinimiseSettings` of each inner solve (default L-BFGS, gtol 1e-7).
+    - `inner`: the `MinimizeSettings` of each inner solve (default L-BFGS, gtol 1e-7).
     - `max_outer`: cap on outer iterations.
     - `ctol`: convergence when $\\lVert c\\rVert \\le$ `ctol` (in the constraint's own units).
     - `penalty`: initial $\\mu$; `penalty_growth`: factor applied when the violation did not
       fall by `required_decrease`.
     """
 
-    inner: MinimiseSettings = MinimiseSettings(method="lbfgs", gtol=1e-7, max_iterations=300)
+    inner: MinimizeSettings = MinimizeSettings(method="lbfgs", gtol=1e-7, max_iterations=300)
     max_outer: int = eqx.field(static=True, default=20)
     ctol: float = eqx.field(static=True, default=1e-9)
     penalty: float = eqx.field(static=True, default=10.0)
@@ -121,7 +121,7 @@ def augmented_lagrangian(
     inequality=None,
     inequality_jacobian=None,
 ) -> ConstrainedResult:
-    """Minimise `fun(x)` subject to `constraint(x) == 0` and `inequality(x) <= 0` by the
+    """Minimize `fun(x)` subject to `constraint(x) == 0` and `inequality(x) <= 0` by the
     augmented Lagrangian method.
 
     **Arguments:**
@@ -180,7 +180,7 @@ def augmented_lagrangian(
                 h = h + mu * (gjac.T * active) @ gjac
         else:
             h = None
-        return minimise(lagrangian, x, inner, h)
+        return minimize(lagrangian, x, inner, h)
 
     def measures(x, nu, mu):
         """(V, violation): the convergence measure and the plain feasibility violation."""

@@ -11,7 +11,7 @@ $$\\begin{bmatrix} B_k & A_k^\\top \\\\ A_k & 0 \\end{bmatrix}
 by the null-space method (section 16.2): $A_k^\\top = [Y\\ Z]\\,[R;\\,0]$ (QR),
 $p = Y p_Y + Z p_Z$ with $R^\\top p_Y = -c$ and
 $M p_Z = -Z^\\top(\\nabla f + B_k Y p_Y)$, where $M$ is the reduced Hessian $Z^\\top B_k Z$ with its
-eigenvalues replaced by their magnitudes, floored (as in `jboom._optim.minimise`), so that $p_Z$ is a
+eigenvalues replaced by their magnitudes, floored (as in `jboom._optim.minimize`), so that $p_Z$ is a
 descent step even where $B_k$ is indefinite on the null space; then
 $R\\lambda_{k+1} = -Y^\\top(\\nabla f + B_k p)$.
 
@@ -36,7 +36,7 @@ $\\hat p = -A^\\top(AA^\\top)^{-1} c(x_k + p_k)$ is tried first, which avoids th
 **Convergence:** $\\lVert c(x_k)\\rVert_2 \\le$ `ctol` and the reduced Newton decrement
 $(p_Z^\\top M p_Z)^{1/2} \\le$ `gtol` (the Lagrangian is then within about
 $\\tfrac12$ `gtol`$^2$ of its stationary value along the constraint manifold, independent of the
-scaling of $x$, as in `jboom.minimise`). The result reports the remaining violation
+scaling of $x$, as in `jboom.minimize`). The result reports the remaining violation
 $\\lVert c\\rVert_2$, the multipliers, the KKT residual $\\lVert\\nabla f + A^\\top\\lambda\\rVert_\\infty$
 and a `Status`.
 
@@ -56,7 +56,7 @@ import jax
 import jax.numpy as jnp
 
 from .._errors import ParameterError
-from .minimise import Status, _modified_eigh
+from .minimize import Status, _modified_eigh
 
 __all__ = ["SQPResult", "SQPSettings", "sqp"]
 
@@ -160,7 +160,7 @@ def sqp(
     hessian=None,
     jacobian=None,
 ) -> SQPResult:
-    """Minimise `fun(x)` subject to `constraint(x) == 0` by line-search SQP (see the module's
+    """Minimize `fun(x)` subject to `constraint(x) == 0` by line-search SQP (see the module's
     docstring).
 
     **Arguments:**

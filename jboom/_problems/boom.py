@@ -1,16 +1,16 @@
-"""Optimal motion: minimise a criterion over the free spline control points (eq. 6 for the RMS
+"""Optimal motion: minimize a criterion over the free spline control points (eq. 6 for the RMS
 torque), with the end conditions (eq. 9) exact by construction.
 
-`optimise_motion` is the entry point: it validates its input, runs the jitted optimisation
-(`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimiser
+`optimize_motion` is the entry point: it validates its input, runs the jitted optimization
+(`solve_motion`, which is pure and can be vmapped), and raises a clear error if the optimizer
 diverged. The numerical methods (modified Newton, preconditioned L-BFGS) are in
-`jboom._optim.minimise`.
+`jboom._optim.minimize`.
 
 **Constraints** (`constraints=jboom.MotionConstraints(...)`, `jboom._criteria.constraints`): the
-criterion's loss is minimised subject to the scaled constraints by the augmented Lagrangian of
+criterion's loss is minimized subject to the scaled constraints by the augmented Lagrangian of
 `jboom._optim.augmented_lagrangian`, with inner L-BFGS solves preconditioned by the Hessian of the criterion's
 simulation-free part plus the penalty's Gauss-Newton term. The result reports the remaining
-violation; `optimise_motion` raises `OptimisationError` rather than return a motion that
+violation; `optimize_motion` raises `OptimizationError` rather than return a motion that
 violates its constraints beyond the tolerance. The zero-residual condition alone, with a
 criterion without simulated terms, is solved by SQP instead (`MotionConstraints`'s default
 `method="auto"`; `jboom._problems.zero_residual`: Newton-KKT steps with the criterion's exact Hessian
@@ -39,27 +39,27 @@ from .._criteria.constraints import (
     residual_constraint,
 )
 from .._criteria.criteria import RMSTorque
-from .._errors import OptimisationError, ParameterError
+from .._errors import OptimizationError, ParameterError
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
 from .._optim.augmented_lagrangian import augmented_lagrangian
-from .._optim.minimise import MinimiseSettings, Status, minimise
+from .._optim.minimize import MinimizeSettings, Status, minimize
 from .._optim.sqp import SQPSettings
 from .._simulation.frame import SimulationSettings, check_frame_start, fixed_steps_for
 from .gauss_newton import residual_gauss_newton, residual_only
 from .zero_residual import solve_zero_residual
 
-__all__ = ["OptimisationResult", "optimise_motion", "solve_constrained_motion", "solve_motion"]
+__all__ = ["OptimizationResult", "optimize_motion", "solve_constrained_motion", "solve_motion"]
 
 
-class OptimisationResult(eqx.Module):
-    """An optimised motion and how the optimiser got there.
+class OptimizationResult(eqx.Module):
+    """An optimized motion and how the optimizer got there.
 
     - `motion`: the optimal `BoomMotion`.
     - `criterion`: the criterion's value at the optimum (N m for `RMSTorque`).
     - `status`: a `jboom.Status` code; `converged` is `status == Status.CONVERGED`.
     - `iterations`, `decrement`: iterations taken and the final Newton decrement (the
-      convergence measure, see `jboom.minimise`).
+      convergence measure, see `jboom.minimize`).
     - `history`: the criterion after each iteration (NaN past `iterations`).
     - `decrement_history`: the Newton decrement after each iteration.
     - `violation`: for a constrained solve, a `jboom.ConstraintViolation` (the remaining
@@ -97,12 +97,12 @@ def solve_motion(
     manoeuvre: Manoeuvre,
     space: SplineSpace,
     criterion=RMSTorque(),
-    settings: MinimiseSettings = MinimiseSettings(),
+    settings: MinimizeSettings = MinimizeSettings(),
     initial_free=None,
     constraints: MotionConstraints | None = None,
     frame_start: str = "zero",
-) -> OptimisationResult:
-    """The pure optimisation (no checks, no exceptions): `jit`-, `vmap`- and `grad`-friendly.
+) -> OptimizationResult:
+    """The pure optimization (no checks, no exceptions): `jit`-, `vmap`- and `grad`-friendly.
 
     With `constraints` (a `MotionConstraints` with at least one constraint set) the problem is
     solved by the augmented Lagrangian (see `solve_constrained_motion`; `settings` is then
@@ -112,7 +112,7 @@ def solve_motion(
     Starts from the quintic rest-to-rest motion unless `initial_free` gives the free control
     points (for a monotone `space`, the increment parameters $z$: see `SplineSpace.free_part`).
 
-    **Monotone motion** (`space.monotone`): the loss is minimised over the parameters $z$ of the
+    **Monotone motion** (`space.monotone`): the loss is minimized over the parameters $z$ of the
     monotone set (`jboom._motion.trajectory`), plus $(\\lVert z\\rVert^2 - 1)^2$ to pin their scale; the
     reported `criterion` is the criterion alone.
 
@@ -158,7 +158,7 @@ def solve_motion(
         # curvature from the frame's transition matrix and sensitivity quadrature.
         settings = dataclasses.replace(settings, method="newton")
         evaluate, derivatives = residual_gauss_newton(criterion, constants[0], constants[1], space)
-        result = minimise(evaluate, constants[2], settings, derivatives=derivatives)
+        result = minimize(evaluate, constants[2], settings, derivatives=derivatives)
     else:
         hessian = None
         if simulated:
@@ -172,12 +172,12 @@ def solve_motion(
                 return loss + space.scale_penalty(free)
 
             hessian = jax.hessian(preconditioner)(constants[2])
-        result = minimise(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
+        result = minimize(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
 
     free = _implicit_optimum(jax.grad(loss_at))(result.x, params, manoeuvre)
     value = criterion_loss(free, params, manoeuvre)
     # The history holds loss + scale penalty; the penalty is ~0 after the first Newton steps.
-    return OptimisationResult(
+    return OptimizationResult(
         motion=space.motion(free, manoeuvre),
         criterion=criterion.from_loss(params, value),
         status=result.status,
@@ -227,9 +227,9 @@ def solve_constrained_motion(
     constraints: MotionConstraints,
     frame_start: str = "zero",
     initial_free=None,
-) -> OptimisationResult:
-    """The pure constrained optimisation (no checks, no exceptions; `jit`/`vmap`-friendly):
-    minimise `criterion.loss` over the free control points subject to `constraints`, by
+) -> OptimizationResult:
+    """The pure constrained optimization (no checks, no exceptions; `jit`/`vmap`-friendly):
+    minimize `criterion.loss` over the free control points subject to `constraints`, by
     `jboom._optim.augmented_lagrangian.augmented_lagrangian` with the constraints' `solver` settings.
 
     Inner solves: L-BFGS preconditioned by the Hessian (at each inner start) of the
@@ -329,7 +329,7 @@ def solve_constrained_motion(
     )
     value = criterion.loss(params, motion_of(out.x))
     criterion_value = criterion.from_loss(params, value)
-    return OptimisationResult(
+    return OptimizationResult(
         motion=motion_of(out.x),
         criterion=criterion_value,
         status=out.status,
@@ -346,7 +346,7 @@ def solve_constrained_motion(
 def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, initial_free):
     """`solve_constrained_motion` for `method="sqp"` (the zero-residual condition alone, by
     `jboom._problems.zero_residual.solve_zero_residual`; `constraints.simulation` must have
-    `fixed_steps`, as `optimise_motion` sets)."""
+    `fixed_steps`, as `optimize_motion` sets)."""
     settings = SQPSettings(ctol=constraints.solver.ctol, gtol=constraints.solver.inner.gtol)
     params, manoeuvre = jax.lax.stop_gradient((params, manoeuvre))
     free, out = solve_zero_residual(
@@ -374,7 +374,7 @@ def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, in
         scaled=out.violation,
     )
     value = criterion.from_loss(params, criterion.loss(params, motion))
-    return OptimisationResult(
+    return OptimizationResult(
         motion=motion,
         criterion=value,
         status=out.status,
@@ -391,18 +391,18 @@ def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, in
 _solve_motion_jit = eqx.filter_jit(solve_motion)
 
 
-def optimise_motion(
+def optimize_motion(
     params: BoomParameters | None = None,
     manoeuvre: Manoeuvre | None = None,
     space: SplineSpace | None = None,
     criterion=None,
-    settings: MinimiseSettings | None = None,
+    settings: MinimizeSettings | None = None,
     initial_free=None,
     *,
     constraints: MotionConstraints | None = None,
     frame_start: str | None = None,
-) -> OptimisationResult:
-    """Optimise the boom's motion for `criterion` (default: RMS torque, eq. 5), optionally
+) -> OptimizationResult:
+    """Optimize the boom's motion for `criterion` (default: RMS torque, eq. 5), optionally
     subject to `constraints`.
 
     **Arguments:**
@@ -410,7 +410,7 @@ def optimise_motion(
     - `manoeuvre`: a `Manoeuvre` (default: 45 deg to 85 deg in 1 s).
     - `space`: a `SplineSpace` (default: 20 control points, degree 5, rest ends).
     - `criterion`: default `RMSTorque()`.
-    - `settings`: a `MinimiseSettings` (iteration cap, tolerance).
+    - `settings`: a `MinimizeSettings` (iteration cap, tolerance).
     - `initial_free`: optional starting free control points.
     - `constraints`: a `jboom.MotionConstraints` (e.g. `MotionConstraints(zero_residual=True)`
       for the frame at rest in equilibrium at $T$), or `None`.
@@ -419,18 +419,18 @@ def optimise_motion(
       `frame_start` if it has one, else `"zero"`; a value that contradicts the criterion's is
       a `ParameterError`.
 
-    **Returns:** an `OptimisationResult`. Raises `OptimisationError` if the optimiser diverged
+    **Returns:** an `OptimizationResult`. Raises `OptimizationError` if the optimizer diverged
     (non-finite criterion). Without constraints, a run that hits the iteration cap is
     returned with `converged == False`. With constraints, a run that does not converge (the
     violation above the solver's `ctol`, or the last inner solve unconverged) raises
-    `OptimisationError` naming the remaining violation: a violating motion is never returned
+    `OptimizationError` naming the remaining violation: a violating motion is never returned
     as if it were feasible.
     """
     params = BoomParameters() if params is None else params
     manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
     space = SplineSpace() if space is None else space
     criterion = RMSTorque() if criterion is None else criterion
-    settings = MinimiseSettings() if settings is None else settings
+    settings = MinimizeSettings() if settings is None else settings
     own_start = getattr(criterion, "frame_start", None)
     if frame_start is None:
         frame_start = own_start or "zero"
@@ -470,19 +470,19 @@ def optimise_motion(
     )
     status = int(result.status)
     if status == Status.DIVERGED:
-        raise OptimisationError(
-            f"the optimiser diverged after {int(result.iterations)} iterations (the criterion "
+        raise OptimizationError(
+            f"the optimizer diverged after {int(result.iterations)} iterations (the criterion "
             "or its gradient became non-finite). Check the parameters, or use fewer control "
             "points or a different starting motion."
         )
     if not np.all(np.isfinite(np.asarray(result.motion.coefficients))):
-        raise OptimisationError("the optimiser returned non-finite control points.")
+        raise OptimizationError("the optimizer returned non-finite control points.")
     if result.violation is None:
         return result
     v = result.violation
     if status != Status.CONVERGED:
-        raise OptimisationError(
-            "the constrained optimiser did not reach a feasible, converged motion after "
+        raise OptimizationError(
+            "the constrained optimizer did not reach a feasible, converged motion after "
             f"{int(result.outer_iterations)} outer iterations (scaled violation "
             f"{float(v.scaled):.3g}, ctol {constraints.solver.ctol:g}): "
             f"{_describe(v)}. The constraints may be infeasible for this duration and "
@@ -500,7 +500,7 @@ def optimise_motion(
     )
     for name, bound in constraints.bounds.items():
         if float(fine[name]) > constraints.fine_tolerance * float(bound):
-            raise OptimisationError(
+            raise OptimizationError(
                 f"the optimal motion meets its {name} bound on the {constraints.n_grid}-point "
                 f"constraint grid but exceeds it by {float(fine[name]):.3g} "
                 f"({float(fine[name]) / float(bound):.2g} relative, above fine_tolerance "

@@ -25,7 +25,7 @@ $(\\varphi, \\dot\\varphi)$ together with the running integral $q = \\frac1T\\in
 so the RMS torque $\\sqrt{q(T)}$ is exact to the solver's tolerance (no quadrature of an
 oscillating integrand).
 
-**Optimal motion** (`optimise_cylinder_motion`). A rest-to-rest move ends with the frame at
+**Optimal motion** (`optimize_cylinder_motion`). A rest-to-rest move ends with the frame at
 rest in equilibrium, $\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$; then
 $\\alpha(T) = \\alpha_T$, $\\dot\\alpha(T) = 0$, and with $\\psi$ held after $T$ nothing moves.
 Through (1) this problem is the boom-mode problem with the zero-residual end condition and the
@@ -68,7 +68,7 @@ from .._simulation.cylinder import (
 )
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
 from .._validation import concrete_or_none
-from .boom import OptimisationResult, optimise_motion
+from .boom import OptimizationResult, optimize_motion
 
 __all__ = [
     "CylinderMeasures",
@@ -80,7 +80,7 @@ __all__ = [
     "evaluate_cylinder_motion",
     "fit_command",
     "held_frame_angle",
-    "optimise_cylinder_motion",
+    "optimize_cylinder_motion",
     "simulate_cylinder",
 ]
 
@@ -114,7 +114,7 @@ def evaluate_cylinder_motion(
     settings: SimulationSettings = SimulationSettings(),
 ) -> CylinderSimulation:
     """Execute a given cylinder motion $\\psi(t)$ open-loop at `params` (default: the paper's),
-    e.g. a motion optimised for one stiffness run on a base of another: the robustness
+    e.g. a motion optimized for one stiffness run on a base of another: the robustness
     question of the paper's conclusion. Checks its input and the simulation.
 
     **Returns:** a `CylinderSimulation`; `residual_amplitude` is the frame's vibration after
@@ -142,15 +142,15 @@ def evaluate_cylinder_motion(
     return sim
 
 
-# Optimisation ----------------------------------------------------------------------------
+# Optimization ----------------------------------------------------------------------------
 
 
 class CylinderResult(eqx.Module):
-    """An optimal cylinder-mode motion (see `optimise_cylinder_motion`).
+    """An optimal cylinder-mode motion (see `optimize_cylinder_motion`).
 
     - `psi`: the command $\\psi(t)$, a `BoomMotion` (the clamped spline fitted to
       $\\alpha - \\varphi$; execute it with `evaluate_cylinder_motion`).
-    - `motion`: the optimal boom motion $\\alpha(t)$ (`BoomMotion`, the optimised spline).
+    - `motion`: the optimal boom motion $\\alpha(t)$ (`BoomMotion`, the optimized spline).
     - `criterion`: the criterion's value (N m); `rms_torque`: $\\sqrt{\\frac1T\\int M^2 dt}$ (N m).
     - `violation`: the remaining terminal violation $A_{res}/d$ of
       $\\varphi(T) = \\varphi_{eq}(\\alpha_T)$, $\\dot\\varphi(T) = 0$ (units of the static
@@ -162,7 +162,7 @@ class CylinderResult(eqx.Module):
       `command_error`: $\\max_t|\\psi_{spline} - (\\alpha - \\varphi)|$ (rad) on the fitting grid;
       `alpha_error` (rad) and `torque_error` (N m): the largest differences between the
       coupled simulation of `psi` and `simulation` on the saved times.
-    - `boom`: the boom-mode `OptimisationResult` (iterations, multipliers, ...).
+    - `boom`: the boom-mode `OptimizationResult` (iterations, multipliers, ...).
     """
 
     psi: BoomMotion
@@ -176,16 +176,16 @@ class CylinderResult(eqx.Module):
     command_error: jax.Array
     alpha_error: jax.Array
     torque_error: jax.Array
-    boom: OptimisationResult
+    boom: OptimizationResult
 
     @property
     def converged(self):
         return self.boom.converged
 
 
-#: Knot intervals of the optimised boom motion per period of the frame's boom-held oscillation,
+#: Knot intervals of the optimized boom motion per period of the frame's boom-held oscillation,
 #: and intervals added for the smooth part of the motion (default `SplineSpace` of
-#: `optimise_cylinder_motion`). The terminal condition's price is carried by a component of
+#: `optimize_cylinder_motion`). The terminal condition's price is carried by a component of
 #: $M$ at that frequency spread over the whole move, which the spline must resolve: for
 #: the paper's T = 3 s case (58 periods), 60, 100 and 140 control points end 25.7, 4.9 and
 #: 0.03 N m above the converged optimum (docs/cylinder-mode.md).
@@ -230,7 +230,7 @@ def fit_command(
     return BoomMotion(jnp.asarray(coefficients), jnp.asarray(duration, dtype=float), 5)
 
 
-def optimise_cylinder_motion(
+def optimize_cylinder_motion(
     params: BoomParameters | None = None,
     manoeuvre: Manoeuvre | None = None,
     space: SplineSpace | None = None,
@@ -241,7 +241,7 @@ def optimise_cylinder_motion(
     intervals_per_period: int = 16,
     settings: SimulationSettings = SimulationSettings(),
 ) -> CylinderResult:
-    """Optimise a rest-to-rest cylinder-mode motion: the command $\\psi(t)$ that minimises
+    """Optimize a rest-to-rest cylinder-mode motion: the command $\\psi(t)$ that minimizes
     `criterion` (default the RMS torque, eq. 5) with the frame at rest in equilibrium at $T$.
 
     **Method.** With $\\alpha = \\psi + \\varphi$ (1), a command $\\psi$ and the frame starting
@@ -253,7 +253,7 @@ def optimise_cylinder_motion(
     $\\alpha(T) = \\alpha_T$, $\\dot\\alpha(T) = 0$ with zero residual vibration. So the
     cylinder-mode problem *is* the boom-mode problem with the zero-residual end condition and
     the frame starting in equilibrium, with the same $M(t)$ and the same criterion. It is
-    solved in that form (`jboom.optimise_motion` with
+    solved in that form (`jboom.optimize_motion` with
     `MotionConstraints(zero_residual=True)`, `frame_start="equilibrium"`): the optimal
     $\\alpha$ is the smooth boom-mode optimum plus a small component at the frame's frequency
     $\\sqrt{c l_2^2/J_2}$ (19.5 Hz for the paper's values) that carries the terminal condition
@@ -280,7 +280,7 @@ def optimise_cylinder_motion(
     - `settings`: `SimulationSettings` of the reported simulations.
 
     **Returns:** a `CylinderResult`. Raises `ParameterError` for bad input or too soft a base
-    (cylinder mode needs $c l_2^2 > S + m_2 g\\,\\mathrm{arm}$), `OptimisationError` when the
+    (cylinder mode needs $c l_2^2 > S + m_2 g\\,\\mathrm{arm}$), `OptimizationError` when the
     boom solver does not reach a feasible, converged motion, `SimulationError` if a
     simulation fails.
     """
@@ -298,7 +298,7 @@ def optimise_cylinder_motion(
             f"intervals_per_period must be an integer >= 2, got {intervals_per_period!r}."
         )
     _check_held_stability(params)
-    boom = optimise_motion(
+    boom = optimize_motion(
         params,
         manoeuvre,
         space,

@@ -24,7 +24,7 @@ through `frame_end_forward`; `experiments/benchmark_solver.py` compares its cost
 mode's $n$ tangents); reverse mode would take two checkpointed backward passes of several
 forward solves each. The gradient's error of that order moves the
 optimum's criterion only at second order. The curvature leaves out $2 w \\sum_k r_k \\nabla^2 r_k$,
-which vanishes with the residual: the modified Newton method of `jboom.minimise` then
+which vanishes with the residual: the modified Newton method of `jboom.minimize` then
 converges linearly at a rate of order $\\lVert r\\rVert$ (fast where the optimum leaves a small
 residual, the case the weight is for). The optimum is the same as L-BFGS's with reverse-mode
 gradients (to 1e-10 in the criterion; tests/test_gauss_newton.py).
@@ -56,7 +56,7 @@ def residual_gauss_newton(
     criterion, params: BoomParameters, manoeuvre: Manoeuvre, space: SplineSpace
 ):
     """`(value, derivatives)` of the loss `criterion.loss(params, space.motion(x, manoeuvre))`
-    plus the space's scale penalty, for `jboom.minimise(fun=value, derivatives=derivatives)`:
+    plus the space's scale penalty, for `jboom.minimize(fun=value, derivatives=derivatives)`:
     `value(x)` needs one frame simulation (two states, end state only), `derivatives(x)`
     returns the gradient and the Gauss-Newton curvature (see the module's docstring).
     Both run in forward mode only (`jax.grad` of `value` fails: use the criterion's `loss`).
@@ -73,7 +73,7 @@ def residual_gauss_newton(
     def residual(x):
         motion = space.motion(x, manoeuvre)
         phi, phi_dot, ok = frame_end_forward(params, motion, frame_start, settings)
-        # A failed simulation makes the residual NaN: the optimiser reports DIVERGED.
+        # A failed simulation makes the residual NaN: the optimizer reports DIVERGED.
         r = residual_constraint(params, motion(duration), phi, phi_dot)
         return r + jnp.where(ok, 0.0, jnp.nan)
 

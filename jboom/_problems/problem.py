@@ -1,4 +1,4 @@
-"""One optimisation problem, described by the values of the schema's options
+"""One optimization problem, described by the values of the schema's options
 (`jboom._problems.schema.OPTIONS`) in the user's units, and the library objects it yields.
 
 A `Problem` is what `jboom optimize` solves and what every point of `jboom sweep` solves; it is
@@ -21,7 +21,7 @@ __all__ = ["Problem"]
 
 
 class Problem:
-    """An optimisation problem: every option of the schema, defaults filled in. Defaults: the
+    """An optimization problem: every option of the schema, defaults filled in. Defaults: the
     paper's case (45 deg -> 85 deg in 1 s, RMS torque, eq. 5).
 
     Built from a mapping of option names to values and/or keywords
@@ -31,7 +31,7 @@ class Problem:
     options together (the model objects are built once, which runs their checks).
 
     Defaults that depend on the mode: in cylinder mode `frame_start` is `"equilibrium"` and
-    `n_control` is `None` (the cylinder-mode resolution of `jboom.optimise_cylinder_motion`)
+    `n_control` is `None` (the cylinder-mode resolution of `jboom.optimize_cylinder_motion`)
     unless given. `None` for `boom_inertia`/`frame_inertia` means $J_1 = m_1 l_1^2/3$,
     $J_2 = m_2 l_2^2/3$, for `frame_gravity_arm` $l_2$ as the paper writes (2b); for a bound
     `max_*`, no bound; for `gtol`, 1e-8, or 1e-6 when a term needs the simulation (the
@@ -129,7 +129,7 @@ class Problem:
         self.manoeuvre()
         self.space()
         self.criterion()
-        self.minimise_settings()
+        self.minimize_settings()
         self.constraints()
 
     def _check_cylinder_mode(self):
@@ -227,8 +227,8 @@ class Problem:
             return self.gtol
         return 1e-6 if self.criterion().needs_simulation else 1e-8
 
-    def minimise_settings(self):
-        """The `MinimiseSettings` (iteration cap, tolerance)."""
-        from .._optim.minimise import MinimiseSettings
+    def minimize_settings(self):
+        """The `MinimizeSettings` (iteration cap, tolerance)."""
+        from .._optim.minimize import MinimizeSettings
 
-        return MinimiseSettings(max_iterations=self.max_iterations, gtol=self.effective_gtol())
+        return MinimizeSettings(max_iterations=self.max_iterations, gtol=self.effective_gtol())

@@ -1,4 +1,4 @@
-"""The schema of an optimisation problem: one declarative table, `OPTIONS`, of every option of
+"""The schema of an optimization problem: one declarative table, `OPTIONS`, of every option of
 `jboom optimize` and `jboom sweep`, with its type, unit, default, valid range or choices, help
 text and section.
 
@@ -338,7 +338,7 @@ OPTIONS: dict[str, Option] = {
             low=2,
             optional=True,
             cylinder_default=None,
-            none="resolves the frame's period (jboom.optimise_cylinder_motion)",
+            none="resolves the frame's period (jboom.optimize_cylinder_motion)",
         ),
         Option(
             "degree",
@@ -479,7 +479,7 @@ OPTIONS: dict[str, Option] = {
             "(duhamel: boom mode, residual as the only simulated term; docs/criteria.md)",
             choices=FRAME_SOLVERS,
         ),
-        Option("max_iterations", int, 200, "numerics", "Optimiser iteration cap", low=1),
+        Option("max_iterations", int, 200, "numerics", "Optimizer iteration cap", low=1),
         Option(
             "gtol",
             float,

@@ -1,4 +1,4 @@
-"""The zero-residual boom-mode problem solved by SQP (`jboom._optim.sqp`): minimise a simulation-free
+"""The zero-residual boom-mode problem solved by SQP (`jboom._optim.sqp`): minimize a simulation-free
 criterion over the free control points subject to the frame's terminal rest,
 $$c(x) = \\Big(\\frac{\\varphi(T) - \\varphi_{eq}(\\alpha_T)}{d},\\;
 \\frac{\\dot\\varphi(T)}{\\omega d}\\Big) = 0$$
@@ -79,7 +79,7 @@ def solve_zero_residual(
     initial_free=None,
     jacobian: str = "transition",
 ) -> tuple[jax.Array, SQPResult]:
-    """Minimise `criterion.loss` (+ the space's scale penalty) over the free control points
+    """Minimize `criterion.loss` (+ the space's scale penalty) over the free control points
     subject to the zero-residual condition, by `jboom.sqp` with the criterion's exact
     Hessian. The constraint's Jacobian: `jacobian="transition"` (default,
     `frame_end_transition`: the transition matrix read at Gauss nodes), `"sensitivity"`

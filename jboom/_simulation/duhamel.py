@@ -27,7 +27,7 @@ rule (exact for polynomials of degree $2p-1$), the running integral at its nodes
 Legendre interpolant's integration matrix (degree $p-1$), and the panels chained by a
 cumulative sum. Every operation is vectorised over all nodes: a few dozen array operations per
 iteration, where a time-stepping solver runs a dozen per step over hundreds of steps (what
-makes the frame's simulation the cost of an optimisation on a CPU, docs/performance.md). The
+makes the frame's simulation the cost of an optimization on a CPU, docs/performance.md). The
 end state is differentiable in forward and reverse mode (plain array code, a fixed number of
 iterations).
 

@@ -462,7 +462,7 @@ def frame_measures(
 ) -> FrameMeasures:
     """Integrate (2b) with the running integrals of $(\\varphi - \\varphi_{eq}(\\alpha))^2$ and
     $F_1^2$ as more states (see the module's docstring). Not jitted (it is called inside
-    the optimiser's loss). Differentiable in forward and reverse mode: for a `BoomMotion` by
+    the optimizer's loss). Differentiable in forward and reverse mode: for a `BoomMotion` by
     forward sensitivities over its control points (one integration gives the whole Jacobian),
     for any other motion through diffrax's `RecursiveCheckpointAdjoint`.
 

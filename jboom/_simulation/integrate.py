@@ -172,7 +172,7 @@ def fixed_steps_for(
     `equal_steps` at the fastest natural frequency and the longest duration of a batch
     (concrete values). With Dopri8, 20 steps per period give the frame criteria to about
     1e-10 relative (against an adaptive solve at rtol 1e-12 for the paper's case, T = 1 s and 3 s), and a
-    loss that is a smooth function of the motion, which the optimiser needs (an adaptive step
+    loss that is a smooth function of the motion, which the optimizer needs (an adaptive step
     controller makes the loss piecewise smooth at the level of its tolerance)."""
     params = jax.tree.map(np.asarray, params)  # NumPy: no eager JAX operations to compile
     omega = np.max(np.sqrt(params.frame_spring_stiffness / params.frame_inertia))

@@ -1,4 +1,4 @@
-"""Batched optimisation: a whole batch of problems optimised and simulated in one compiled,
+"""Batched optimization: a whole batch of problems optimized and simulated in one compiled,
 vmapped (and sharded) call.
 
 A *batch* is a `BoomParameters`, a `Manoeuvre` and a criterion whose array leaves all carry one
@@ -63,7 +63,7 @@ from .._model.dynamics import (
 )
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
-from .._optim.minimise import MinimiseSettings, Status
+from .._optim.minimize import MinimizeSettings, Status
 from .._problems.boom import solve_motion
 from .._simulation.frame import (
     boom_torque_along,
@@ -139,7 +139,7 @@ class FrameSettings(eqx.Module):
 class PointResult(eqx.Module):
     """Per-lane outcome of `solve_point` / `solve_batch` (SI units, radians).
 
-    Optimiser: `criterion` (N m for `RMSTorque`), `status` (a `jboom.Status`), `iterations`,
+    Optimizer: `criterion` (N m for `RMSTorque`), `status` (a `jboom.Status`), `iterations`,
     `decrement`, `coefficients` (the optimal control points).
     Drive: `peak_torque` max $|M|$, `peak_rod_force` max $|F_1|$, `rms_rod_force`.
     Frame (from the simulation): `phi_min`, `phi_max`; `phi_deviation_rms`, the RMS over the
@@ -206,10 +206,10 @@ def solve_point(
     manoeuvre: Manoeuvre,
     space: SplineSpace = SplineSpace(),
     criterion=RMSTorque(),
-    settings: MinimiseSettings = MinimiseSettings(),
+    settings: MinimizeSettings = MinimizeSettings(),
     frame: FrameSettings = FrameSettings(),
 ) -> PointResult:
-    """Optimise one problem (`jboom.solve_motion`) and simulate the frame's response to the
+    """Optimize one problem (`jboom.solve_motion`) and simulate the frame's response to the
     optimum. Pure; `solve_batch` is its vmapped, sharded form (each lane equals this call)."""
     result = solve_motion(params, manoeuvre, space, criterion, settings)
     motion = result.motion
@@ -312,11 +312,11 @@ def solve_batch(
     manoeuvre: Manoeuvre,
     space: SplineSpace = SplineSpace(),
     criterion=RMSTorque(),
-    settings: MinimiseSettings = MinimiseSettings(),
+    settings: MinimizeSettings = MinimizeSettings(),
     frame: FrameSettings = FrameSettings(),
     devices=None,
 ) -> PointResult:
-    """Optimise and simulate a batch of problems in one compiled call.
+    """Optimize and simulate a batch of problems in one compiled call.
 
     **Arguments:**
     - `params`, `manoeuvre`: a batch (every array leaf with the same leading axis $B$;

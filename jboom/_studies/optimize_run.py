@@ -1,4 +1,4 @@
-"""One `jboom optimize` run: optimise, simulate both equations, check, summarise."""
+"""One `jboom optimize` run: optimize, simulate both equations, check, summarise."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._criteria.constraints import check_feasible
-from .._errors import OptimisationError, ParameterError
+from .._errors import OptimizationError, ParameterError
 from .._model.dynamics import check_geometry
 from .._motion.trajectory import BoomMotion
-from .._optim.minimise import Status
-from .._problems.boom import OptimisationResult, optimise_motion
+from .._optim.minimize import Status
+from .._problems.boom import OptimizationResult, optimize_motion
 from .._problems.problem import Problem
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
 from .._simulation.measures import Measures, measure, save_points_for
@@ -25,11 +25,11 @@ __all__ = ["OptimizeRun", "run_optimize"]
 
 @dataclasses.dataclass(frozen=True)
 class OptimizeRun:
-    """The outcome of one run: the optimiser's result, the simulation on a fine grid, and the
+    """The outcome of one run: the optimizer's result, the simulation on a fine grid, and the
     JSON summary."""
 
     config: Problem
-    result: OptimisationResult
+    result: OptimizationResult
     simulation: Simulation
     summary: dict
     command: BoomMotion | None = None  # cylinder mode: the command psi(t) as a spline
@@ -86,7 +86,7 @@ def _every(simulation: Simulation, factor: int) -> Simulation:
 def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
     """Run the simulation and the measures once on a stand-in motion of the optimum's shape
     (a linear ramp of control points, built in NumPy: no eager JAX operations to compile),
-    only to get them compiled. Started in a thread while the optimiser compiles: XLA releases
+    only to get them compiled. Started in a thread while the optimizer compiles: XLA releases
     the GIL while it compiles, so a cold run compiles both programs on two cores at once.
     Whatever goes wrong here is repeated, and reported, by the real call."""
     ramp = np.linspace(float(manoeuvre.alpha_start), float(manoeuvre.alpha_end), space.n_control)
@@ -97,7 +97,7 @@ def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
 
 
 def run_optimize(config: Problem) -> OptimizeRun:
-    """Run the optimisation described by `config`; raise a `JboomError` on any failure."""
+    """Run the optimization described by `config`; raise a `JboomError` on any failure."""
     if config.n_save < 2:
         raise ParameterError(
             f"n_save must be >= 2 for jboom optimize (its arrays and figures), got {config.n_save}."
@@ -115,20 +115,20 @@ def run_optimize(config: Problem) -> OptimizeRun:
     settings = SimulationSettings(solver="dopri8-diffrax")
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         ahead = pool.submit(_compile_ahead, params, manoeuvre, space, config, settings)
-        result = optimise_motion(
+        result = optimize_motion(
             params,
             manoeuvre,
             space,
             criterion,
-            config.minimise_settings(),
+            config.minimize_settings(),
             constraints=constraints,
             frame_start=config.frame_start,
         )
         jax.block_until_ready(result)
         ahead.exception()  # wait; a failure there shows again below, with a clear error
     if int(result.status) != Status.CONVERGED:
-        raise OptimisationError(
-            f"the optimiser did not converge in {config.max_iterations} iterations (status "
+        raise OptimizationError(
+            f"the optimizer did not converge in {config.max_iterations} iterations (status "
             f"{Status(int(result.status)).name}, Newton decrement {float(result.decrement):.3g}"
             f" > gtol {config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
         )
@@ -154,9 +154,9 @@ def run_optimize(config: Problem) -> OptimizeRun:
     return OptimizeRun(config, result, simulation, summary)
 
 
-def _constraint_summary(config: Problem, result: OptimisationResult) -> dict:
+def _constraint_summary(config: Problem, result: OptimizationResult) -> dict:
     """The constraints, their remaining violations (degrees for angles) and whether they are
-    satisfied (`optimise_motion` raises when they are not, so a written result always is)."""
+    satisfied (`optimize_motion` raises when they are not, so a written result always is)."""
     v = jax.tree.map(np.asarray, result.violation)
     return {
         "constraints": {
@@ -235,15 +235,15 @@ def _summary(config, criterion, measures: Measures, *, criterion_value, residual
 
 
 def _run_cylinder(config: Problem) -> OptimizeRun:
-    """Cylinder mode (`jboom.optimise_cylinder_motion`): the arrays' `psi` is the command
+    """Cylinder mode (`jboom.optimize_cylinder_motion`): the arrays' `psi` is the command
     $\\psi = \\alpha - \\varphi$ of the optimum, `residual_amplitude` the frame's vibration once
     the cylinder holds $\\psi(T)$ (from the coupled simulation of the command), and the summary
     adds the terminal violation of the solve and the command's round trip."""
-    from .._problems.cylinder import optimise_cylinder_motion
+    from .._problems.cylinder import optimize_cylinder_motion
 
     params = config.parameters()
     criterion = config.criterion()
-    result = optimise_cylinder_motion(
+    result = optimize_cylinder_motion(
         params, config.manoeuvre(), config.space(), criterion, n_save=config.n_save
     )
     boom = result.boom

@@ -4,8 +4,8 @@ given motion at stiffness values off its design point.
 The paper's optimum is computed for one stiffness $c_0$; its conclusion names the open question
 of a base whose stiffness is not known exactly. `RobustCriterion` wraps a stiffness-dependent
 criterion (e.g. a `WeightedCriterion` with a frame term) and evaluates its loss $\\mathcal L_k$
-at every value $c_k$ of a stiffness sample, vmapped inside the loss, so that one optimisation
-(`jboom.solve_motion`, L-BFGS through the simulation) minimises
+at every value $c_k$ of a stiffness sample, vmapped inside the loss, so that one optimization
+(`jboom.solve_motion`, L-BFGS through the simulation) minimizes
 
 - `aggregate="mean"`: $\\bar{\\mathcal L} = \\sum_k p_k \\mathcal L_k$ (weights $p_k \\ge 0$,
   summing to one; equal by default), the mean square of the equivalent torque

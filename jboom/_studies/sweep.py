@@ -1,4 +1,4 @@
-"""The sweep runner: a grid of problems, cut into chunks, each chunk optimised and simulated in
+"""The sweep runner: a grid of problems, cut into chunks, each chunk optimized and simulated in
 one batched call (`jboom.solve_batch`) and written atomically; a killed run resumes.
 
 Output folder layout:
@@ -183,8 +183,8 @@ class SweepConfig:
             except ParameterError as error:
                 raise ParameterError(f"at grid point {point}: {error}") from None
 
-    def minimise_settings(self):
-        return self.problem.minimise_settings()
+    def minimize_settings(self):
+        return self.problem.minimize_settings()
 
     @property
     def criterion_name(self) -> str:
@@ -326,7 +326,7 @@ def run_sweep(
         write_atomic(out / "sweep.json", json_bytes(record))
     for stale in (out / "chunks").glob(".*.tmp"):  # left by a killed run: never a chunk
         stale.unlink(missing_ok=True)
-    space, settings = config.space(), config.minimise_settings()
+    space, settings = config.space(), config.minimize_settings()
     start = time.perf_counter()
     done = [j for j in range(len(chunks)) if _chunk_path(out, j).exists()]
     bar = tqdm(
@@ -396,7 +396,7 @@ def _gather(out: Path, chunks, n_points: int) -> dict[str, np.ndarray]:
 
 
 def summarise(config, fields, seconds, computed, n_chunks, first_chunk_seconds) -> dict:
-    from .._optim.minimise import Status
+    from .._optim.minimize import Status
 
     converged = fields["status"] == Status.CONVERGED
     ok = converged & fields["frame_ok"] & fields["geometry_ok"]

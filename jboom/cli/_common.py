@@ -17,7 +17,7 @@ AXIS_HELP = "A value, or an axis START:STOP:N[:log] or A,B,..."
 
 
 def quick_compile_flags() -> list[str]:
-    """XLA flags for programs that run once: the CPU backend's LLVM optimisation level 0, and
+    """XLA flags for programs that run once: the CPU backend's LLVM optimization level 0, and
     (on jaxlib 0.10) XLA's classic loop emitters instead of its newer
     fusion emitters, which compile several times slower. An unknown flag aborts XLA, so the
     second is set only for the jaxlib versions known to have it."""

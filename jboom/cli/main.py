@@ -1,6 +1,6 @@
 """The `jboom` command line.
 
-`jboom optimize` optimises the boom's luffing motion (default: the paper's case, 45 deg -> 85 deg
+`jboom optimize` optimizes the boom's luffing motion (default: the paper's case, 45 deg -> 85 deg
 in 1 s, RMS torque criterion) and writes arrays, configuration, provenance and figures to the
 output folder. Errors in the input give a message naming the value and a non-zero exit status,
 and nothing is written.
@@ -42,7 +42,7 @@ def main() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-plots", is_flag=True, help="Do not draw figures.")
 def optimize(config_file, out, as_json, no_plots, **options):
-    """Optimise the boom's motion for the minimum RMS drive torque (paper eq. 5), or for the
+    """Optimize the boom's motion for the minimum RMS drive torque (paper eq. 5), or for the
     torque-rate criterion (--rate-weight) or a weighted sum of terms (--weight); with
     --mode cylinder, the cylinder's command psi(t) for a rest-to-rest move."""
     try:

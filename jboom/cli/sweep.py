@@ -1,6 +1,6 @@
 """The `jboom sweep` and `jboom plot` commands.
 
-`jboom sweep --stiffness 1e5:1e7:64:log [--payload-mass 0,450,900] --out DIR` optimises and
+`jboom sweep --stiffness 1e5:1e7:64:log [--payload-mass 0,450,900] --out DIR` optimizes and
 simulates every point of the cartesian product of the given ranges and lists, in chunks, and
 resumes an interrupted run in the same folder. Its options are `jboom optimize`'s (the
 schema's), plus the runner's. `jboom plot DIR` draws the criteria against the
@@ -38,7 +38,7 @@ from ._common import command_values, configure_jax, fail, schema_options
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
 def sweep(config_file, out, as_json, no_progress, **options):
-    """Optimise and simulate every point of a parameter grid (batched, chunked, resumable).
+    """Optimize and simulate every point of a parameter grid (batched, chunked, resumable).
 
     Example: jboom sweep --stiffness 1e5:1e7:64:log --duration 1,3 --out results/stiffness
     """

@@ -1,7 +1,7 @@
 r"""Independent reference solver for the minimum-RMS-torque luffing motion (boom-angle mode).
 
 This module uses **only numpy and scipy** (no JAX, no other `jboom` module), so that it can serve as an
-independent reference for the JAX optimiser.
+independent reference for the JAX optimizer.
 
 ## The problem
 
@@ -12,7 +12,7 @@ M(t) = J\,\ddot\alpha + S\cos\alpha, \qquad J = J_1 + m l_1^2 \;(\text{the paper
 \qquad S = \left(m + \tfrac{m_1}{2}\right) g\, l_1 \;(\text{the paper's } M_{cr} = 2S).
 $$
 
-Minimising the squared-torque functional, eq. (6),
+Minimizing the squared-torque functional, eq. (6),
 
 $$
 I[\alpha] = \int_0^T \left(J\ddot\alpha + S\cos\alpha\right)^2 \mathrm{d}t \;\to\; \min,
@@ -340,7 +340,7 @@ def solve_rms_torque_bvp(
 ) -> RMSTorqueBVPSolution:
     r"""Solve the Euler-Poisson equation (8) with the rest-to-rest conditions (9) by `solve_bvp`.
 
-    Minimises eq. (6), $I = \int_0^T (J\ddot\alpha + S\cos\alpha)^2\,\mathrm{d}t$, over motions with
+    Minimizes eq. (6), $I = \int_0^T (J\ddot\alpha + S\cos\alpha)^2\,\mathrm{d}t$, over motions with
     $\alpha(0) = \alpha_0$, $\dot\alpha(0) = 0$, $\alpha(T) = \alpha_T$, $\dot\alpha(T) = 0$, by solving
     its necessary condition (8),
     $\alpha^{(4)} - 2k\ddot\alpha\sin\alpha - k\dot\alpha^2\cos\alpha - k^2\sin\alpha\cos\alpha = 0$,
@@ -569,7 +569,7 @@ def solve_torque_rate_bvp(
     max_nodes: int = 1_000_000,
     n_initial_nodes: int = 201,
 ) -> TorqueRateBVPSolution:
-    r"""Minimise $\int_0^T (M^2 + \delta^2 \dot M^2)\,dt$ by solving its Euler-Poisson equation (EP6).
+    r"""Minimize $\int_0^T (M^2 + \delta^2 \dot M^2)\,dt$ by solving its Euler-Poisson equation (EP6).
 
     Boundary conditions: $\alpha(0) = \alpha_0$, $\dot\alpha(0) = 0$, $\alpha(T) = \alpha_T$,
     $\dot\alpha(T) = 0$ (eq. 9), and at both ends $\dddot\alpha = 0$ (`ends="rest"`: the natural

@@ -1,4 +1,4 @@
-"""CasADi + IPOPT reference for the batched stiffness sweep: the same optimisation problem as
+"""CasADi + IPOPT reference for the batched stiffness sweep: the same optimization problem as
 `jboom.solve_batch` with `WeightedCriterion({"torque": 1, "residual": w})` in boom mode, built
 once as an NLP with the stiffness as a parameter and solved point after point, each warm-started
 from the previous optimum. NumPy, SciPy and CasADi only (no jboom numerics: jboom's objects
@@ -28,7 +28,7 @@ $K = c\\,l_2^2$, with the frame (2b) $J_2\\ddot\\varphi = -M - m_2 g\\,\\mathrm{
 - $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom.reference.frame_equilibrium`), a
   parameter of the NLP with $c$.
 
-IPOPT minimises over $x$ with CasADi's exact Hessian (an unconstrained NLP of $n - 2k$
+IPOPT minimizes over $x$ with CasADi's exact Hessian (an unconstrained NLP of $n - 2k$
 variables: single shooting through the unrolled integrator).
 """
 
@@ -226,7 +226,7 @@ class CasadiSweep:
         return coefficients[self.k : self.n_control - self.k]
 
     def solve(self, stiffness: float, x0=None) -> CasadiPoint:
-        """Optimise at base stiffness `stiffness` (N/m) from the free control points `x0`
+        """Optimize at base stiffness `stiffness` (N/m) from the free control points `x0`
         (default: `initial_free()`)."""
         x0 = self.initial_free() if x0 is None else np.asarray(x0)
         point_params = eqx.tree_at(lambda p: p.stiffness, self.params, np.float64(stiffness))

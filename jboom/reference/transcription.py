@@ -1,6 +1,6 @@
 """An independent reference for cylinder mode: the optimal-control problem solved by a direct
 transcription (Hermite-Simpson collocation) with CasADi and IPOPT. NumPy and CasADi only, no
-JAX and no jboom numerics, so that it checks `jboom.optimise_cylinder_motion` from outside.
+JAX and no jboom numerics, so that it checks `jboom.optimize_cylinder_motion` from outside.
 
 **The problem.** States $x = (\\psi, \\dot\\psi, \\varphi, \\dot\\varphi)$, control $u = \\ddot\\psi$,
 

@@ -1,4 +1,4 @@
-"""The optimiser: gradients against finite differences, convergence, status codes, no retracing,
+"""The optimizer: gradients against finite differences, convergence, status codes, no retracing,
 robustness in the number of control points. Agreement with the Euler-Poisson BVP is in
 test_agreement.py."""
 
@@ -61,8 +61,8 @@ def test_gradient_wrt_parameters_matches_finite_differences(field):
 
 @pytest.mark.slow
 def test_gradient_of_optimum_wrt_duration_matches_finite_differences():
-    """Differentiating through the whole optimisation (the optimum's value) by the envelope
-    theorem equals the finite difference of re-optimised values."""
+    """Differentiating through the whole optimization (the optimum's value) by the envelope
+    theorem equals the finite difference of re-optimized values."""
     space = jboom.SplineSpace(n_control=16)
 
     def optimum(T):
@@ -76,9 +76,9 @@ def test_gradient_of_optimum_wrt_duration_matches_finite_differences():
 @pytest.mark.parametrize("method", ["newton", "lbfgs"])
 @pytest.mark.parametrize("n_control", [6, 12, 30, 60])
 def test_converges_from_6_to_60_control_points(method, n_control):
-    result = jboom.optimise_motion(
+    result = jboom.optimize_motion(
         space=jboom.SplineSpace(n_control=n_control),
-        settings=jboom.MinimiseSettings(method=method),
+        settings=jboom.MinimizeSettings(method=method),
     )
     assert bool(result.converged)
     assert int(result.iterations) <= 20
@@ -89,7 +89,7 @@ def test_converges_from_6_to_60_control_points(method, n_control):
 
 
 def test_iteration_cap_is_reported_not_hidden():
-    result = jboom.optimise_motion(settings=jboom.MinimiseSettings(max_iterations=1, gtol=1e-30))
+    result = jboom.optimize_motion(settings=jboom.MinimizeSettings(max_iterations=1, gtol=1e-30))
     assert int(result.status) in (jboom.Status.MAX_ITERATIONS, jboom.Status.STALLED)
     assert not bool(result.converged)
     assert int(result.iterations) <= 1
@@ -98,19 +98,19 @@ def test_iteration_cap_is_reported_not_hidden():
 def test_divergence_raises():
     space = jboom.SplineSpace(n_control=8)
     bad_start = jnp.full((space.n_free,), jnp.nan)
-    with pytest.raises(jboom.OptimisationError, match="diverged"):
-        jboom.optimise_motion(space=space, initial_free=bad_start)
+    with pytest.raises(jboom.OptimizationError, match="diverged"):
+        jboom.optimize_motion(space=space, initial_free=bad_start)
 
 
-def test_minimise_reports_divergence_for_non_finite_objective():
-    result = jboom.minimise(lambda x: jnp.sum(x**2) + jnp.log(x[0] - 10.0), jnp.ones(3))
+def test_minimize_reports_divergence_for_non_finite_objective():
+    result = jboom.minimize(lambda x: jnp.sum(x**2) + jnp.log(x[0] - 10.0), jnp.ones(3))
     assert int(result.status) == jboom.Status.DIVERGED
 
 
-def test_minimise_solves_ill_conditioned_quadratic():
+def test_minimize_solves_ill_conditioned_quadratic():
     """A quadratic with condition number 1e8 (the 60-point RMS-torque problem's Hessian has
-    about 2e5, growing like n^4): both methods hit the exact minimiser. (Much beyond that, the round-off of the gradient itself,
-    eps * ||A|| * ||x||, keeps the Newton decrement above gtol: the optimiser then reports
+    about 2e5, growing like n^4): both methods hit the exact minimizer. (Much beyond that, the round-off of the gradient itself,
+    eps * ||A|| * ||x||, keeps the Newton decrement above gtol: the optimizer then reports
     STALLED, correctly.)"""
     rng = np.random.default_rng(5)
     q, _ = np.linalg.qr(rng.normal(size=(12, 12)))
@@ -118,10 +118,10 @@ def test_minimise_solves_ill_conditioned_quadratic():
     b = rng.normal(size=12)
     x_star = np.linalg.solve(a, b)
     for method in ("newton", "lbfgs"):
-        result = jboom.minimise(
+        result = jboom.minimize(
             lambda x: 0.5 * x @ a @ x - b @ x,
             jnp.zeros(12),
-            jboom.MinimiseSettings(method=method),
+            jboom.MinimizeSettings(method=method),
         )
         assert bool(result.converged)
         np.testing.assert_allclose(np.asarray(result.x), x_star, rtol=1e-6, atol=1e-12)
@@ -132,7 +132,7 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
     and where it is indefinite the step with the eigenvalues' magnitudes (numpy's eigh), a
     descent direction; a nearly singular H (condition 1e14 > 1/floor) takes the floored
     eigendecomposition."""
-    from jboom._optim.minimise import newton_direction
+    from jboom._optim.minimize import newton_direction
 
     rng = np.random.default_rng(7)
     q, _ = np.linalg.qr(rng.normal(size=(8, 8)))
@@ -163,11 +163,11 @@ def test_newton_step_by_cholesky_or_floored_eigendecomposition():
 
 def test_newton_converged_by_the_last_hessian_reports_its_decrement():
     """The Hessian is computed only while the decrement with the last one exceeds gtol: on
-    a quadratic, one step reaches the minimiser and the second iterate's test reuses the
+    a quadratic, one step reaches the minimizer and the second iterate's test reuses the
     Hessian (the decrement is then at round-off)."""
     a = np.diag([1.0, 10.0, 100.0])
     b = np.array([1.0, -2.0, 3.0])
-    result = jboom.minimise(lambda x: 0.5 * x @ a @ x - b @ x, jnp.zeros(3))
+    result = jboom.minimize(lambda x: 0.5 * x @ a @ x - b @ x, jnp.zeros(3))
     assert bool(result.converged) and int(result.iterations) == 1
     assert float(result.decrement) < 1e-12
     np.testing.assert_allclose(np.asarray(result.x), np.linalg.solve(a, b), rtol=1e-14)

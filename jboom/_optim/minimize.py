@@ -1,9 +1,9 @@
-"""Jitted minimisation with curvature: modified Newton or preconditioned L-BFGS, each with an
+"""Jitted minimization with curvature: modified Newton or preconditioned L-BFGS, each with an
 optax line search, and a real convergence test. (`scale_by_modified_newton` is the Newton step
-as an optax gradient transformation, for loops of one's own; `minimise` computes the same step
+as an optax gradient transformation, for loops of one's own; `minimize` computes the same step
 once per iterate, with the decrement.)
 
-The criteria jboom minimises are nearly quadratic in the spline's control points, with a Hessian
+The criteria jboom minimizes are nearly quadratic in the spline's control points, with a Hessian
 whose condition number grows like $n^4$ (the criterion weighs $\\ddot\\alpha$): plain gradient
 steps stall. Two methods use curvature instead:
 
@@ -39,10 +39,10 @@ import optax
 from .._errors import ParameterError
 
 __all__ = [
-    "MinimiseResult",
-    "MinimiseSettings",
+    "MinimizeResult",
+    "MinimizeSettings",
     "Status",
-    "minimise",
+    "minimize",
     "newton_direction",
     "scale_by_modified_newton",
 ]
@@ -51,7 +51,7 @@ METHODS = ("newton", "lbfgs")
 
 
 class Status(enum.IntEnum):
-    """Why the optimiser stopped."""
+    """Why the optimizer stopped."""
 
     CONVERGED = 0
     MAX_ITERATIONS = 1
@@ -59,8 +59,8 @@ class Status(enum.IntEnum):
     STALLED = 3  # the line search can no longer decrease the criterion
 
 
-class MinimiseSettings(eqx.Module):
-    """Settings of `minimise` (all static: changing them recompiles).
+class MinimizeSettings(eqx.Module):
+    """Settings of `minimize` (all static: changing them recompiles).
 
     - `method`: `"newton"` or `"lbfgs"` (see the module's docstring).
     - `max_iterations`: iteration cap.
@@ -92,8 +92,8 @@ class MinimiseSettings(eqx.Module):
             raise ParameterError(f"gtol must be positive, got {self.gtol!r}.")
 
 
-class MinimiseResult(NamedTuple):
-    """Outcome of `minimise`.
+class MinimizeResult(NamedTuple):
+    """Outcome of `minimize`.
 
     `history_value[i]` and `history_decrement[i]` are the criterion and the Newton decrement
     after `i` iterations (NaN beyond `iterations`).
@@ -123,7 +123,7 @@ def _modified_eigh(hessian, floor):
 
 
 def newton_direction(hessian, grad, floor):
-    """The modified Newton step $d = -|H|_\\epsilon^{-1} g$ of `minimise`'s Newton method.
+    """The modified Newton step $d = -|H|_\\epsilon^{-1} g$ of `minimize`'s Newton method.
 
     $|H|_\\epsilon = V \\max(|\\Lambda|, \\epsilon\\max|\\Lambda|) V^\\top$ for the eigendecomposition
     $H = V\\Lambda V^\\top$ of the symmetrised Hessian: the eigenvalues' magnitudes, floored at
@@ -167,7 +167,7 @@ def scale_by_modified_newton(
     """optax transformation: gradient $g$ to the modified Newton step $-|H|_\\epsilon^{-1} g$.
 
     Its `update` needs the keyword argument `hessian` (the Hessian at `params`). Follow it with
-    a line search, e.g. `optax.scale_by_backtracking_linesearch` (as `minimise` does).
+    a line search, e.g. `optax.scale_by_backtracking_linesearch` (as `minimize` does).
     """
 
     def init(params):
@@ -181,7 +181,7 @@ def scale_by_modified_newton(
     return optax.GradientTransformationExtraArgs(init, update)
 
 
-def _status(value, decrement, it, since_best, settings: MinimiseSettings):
+def _status(value, decrement, it, since_best, settings: MinimizeSettings):
     finite = jnp.isfinite(value) & jnp.isfinite(decrement)
     status = jnp.where(it >= settings.max_iterations, Status.MAX_ITERATIONS, -1)
     status = jnp.where(since_best >= settings.stall_iterations, Status.STALLED, status)
@@ -189,7 +189,7 @@ def _status(value, decrement, it, since_best, settings: MinimiseSettings):
     return jnp.where(finite, status, Status.DIVERGED)
 
 
-def _linesearch(settings: MinimiseSettings, store_grad: bool = True):
+def _linesearch(settings: MinimizeSettings, store_grad: bool = True):
     """optax's backtracking (Armijo) line search, trying the full (quasi-)Newton step first
     every iteration, and accepting a step whose increase is within round-off of the value
     (`rtol`): near the optimum the predicted decrease $\\lambda^2/2$ falls below the
@@ -220,15 +220,15 @@ class _Carry(NamedTuple):
     history_decrement: jax.Array
 
 
-def minimise(
-    fun, x0, settings: MinimiseSettings = MinimiseSettings(), hessian=None, derivatives=None
+def minimize(
+    fun, x0, settings: MinimizeSettings = MinimizeSettings(), hessian=None, derivatives=None
 ):
-    """Minimise the scalar `fun(x)` over a 1-D array `x` from `x0`.
+    """Minimize the scalar `fun(x)` over a 1-D array `x` from `x0`.
 
     **Arguments:**
     - `fun`: a JAX-traceable function of `x` (closures over arrays are fine).
     - `x0`: starting point, shape `(n,)`.
-    - `settings`: a `MinimiseSettings`.
+    - `settings`: a `MinimizeSettings`.
     - `hessian`: for `"lbfgs"`, an optional matrix for the preconditioner instead of the exact
       Hessian at `x0` (useful when that is expensive, e.g. through a simulation).
     - `derivatives`: for `"newton"`, an optional function `x -> (gradient, curvature)` that
@@ -237,7 +237,7 @@ def minimise(
       line search's trial points), never differentiated. The gradient must be accurate to
       well below `gtol`: the convergence test uses it.
 
-    **Returns:** a `MinimiseResult`. Works under `jit` and `vmap` (each lane has its own
+    **Returns:** a `MinimizeResult`. Works under `jit` and `vmap` (each lane has its own
     status; finished lanes stop changing).
     """
     x0 = jnp.asarray(x0)
@@ -245,10 +245,10 @@ def minimise(
     if settings.method == "newton":
         objective = fun
         start = x0
-        optimiser = _linesearch(settings, store_grad=derivatives is None)
+        optimizer = _linesearch(settings, store_grad=derivatives is None)
 
         def step(grad, opt_state, y, value, direction):
-            return optimiser.update(
+            return optimizer.update(
                 direction, opt_state, y, value=value, grad=grad, value_fn=objective
             )
 
@@ -301,14 +301,14 @@ def minimise(
             return fun(to_x(z))
 
         start = jnp.zeros_like(x0)
-        optimiser = optax.lbfgs(
+        optimizer = optax.lbfgs(
             memory_size=settings.memory_size,
             linesearch=_linesearch(settings),
         )
 
         def step(grad, opt_state, z, value, direction):
             del direction
-            return optimiser.update(grad, opt_state, z, value=value, grad=grad, value_fn=objective)
+            return optimizer.update(grad, opt_state, z, value=value, grad=grad, value_fn=objective)
 
         def derivatives_at(z, opt_state, previous):
             grad = optax.tree.get(opt_state, "grad")
@@ -358,7 +358,7 @@ def minimise(
 
     carry = _Carry(
         x=start,
-        opt_state=optimiser.init(start),
+        opt_state=optimizer.init(start),
         direction=direction0,
         curvature=h0_current,
         value=v0,
@@ -372,7 +372,7 @@ def minimise(
         history_decrement=nan.at[0].set(d0),
     )
     carry = jax.lax.while_loop(lambda c: c.status < 0, body, carry)
-    return MinimiseResult(
+    return MinimizeResult(
         x=to_x(carry.x),
         value=carry.value,
         decrement=carry.decrement,

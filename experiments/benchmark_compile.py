@@ -53,7 +53,9 @@ def _setup(term: str, stiffness=5e5):
     criterion = jboom.WeightedCriterion(
         weights, simulation=jboom.SimulationSettings(fixed_steps=steps)
     )
-    settings = jboom.MinimizeSettings(gtol=1e-8 if term == "torque" else 1e-6)
+    # `MinimiseSettings` in a checkout older than the one spelling
+    settings_type = getattr(jboom, "MinimizeSettings", None) or jboom.MinimiseSettings
+    settings = settings_type(gtol=1e-8 if term == "torque" else 1e-6)
     return params, manoeuvre, space, criterion, settings
 
 
@@ -183,6 +185,9 @@ def main(argv=None):
     parser.add_argument(
         "--out", type=Path, default=Path("experiments/results/benchmark_compile.json")
     )
+    parser.add_argument(
+        "--docs", action="store_true", help="Write the table into docs/performance.md."
+    )
     args = parser.parse_args(argv)
     if args.one:
         print(json.dumps(measure(*args.one, args.repeats, args.lanes)))
@@ -226,9 +231,55 @@ def main(argv=None):
         "against": args.against,
         "rows": rows,
     }
+    from jboom.io import provenance, replace_marked_section
+
+    report["provenance"] = provenance()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
+    if args.docs:
+        page = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
+        replace_marked_section(page, BEGIN, END, f"{BEGIN}\n{table(report)}{END}")
     return report
+
+
+BEGIN, END = "<!-- benchmark_compile:begin -->", "<!-- benchmark_compile:end -->"
+
+
+def table(report: dict) -> str:
+    """The Markdown table of a report: compile and run time of each term and part, with the
+    ratios to `--against`'s checkout where it was given."""
+    p = report["provenance"]
+    versions = ", ".join(
+        f"{k} {v}" for k, v in p.get("packages", {}).items() if k in ("jax", "diffrax")
+    )
+    against = report["against"]
+    lines = [
+        "Measured by `python experiments/benchmark_compile.py --docs"
+        + (f" --against {against}" if against else "")
+        + f"` on {report['cpu_count']} CPU cores, {versions}; git {p.get('git_revision')}"
+        + (f"; ratios against the checkout {against}" if against else "")
+        + f"; {report['lanes']} lanes in the batch, median of {report['repeats']} runs.",
+        "",
+    ]
+    if against:
+        lines += [
+            "| term | program | compile (s) | against (s) | compile ratio | run (ms) | against (ms) | run ratio |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in report["rows"]:
+            a = r["against"]
+            lines.append(
+                f"| {r['term']} | {r['part']} | {r['compile_seconds']:.1f} | {a['compile_seconds']:.1f} "
+                f"| {r['compile_ratio']:.2f} | {1e3 * r['run_seconds']:.3g} | {1e3 * a['run_seconds']:.3g} "
+                f"| {r['run_ratio']:.2f} |"
+            )
+    else:
+        lines += ["| term | program | compile (s) | run (ms) |", "|---|---|---|---|"]
+        for r in report["rows"]:
+            lines.append(
+                f"| {r['term']} | {r['part']} | {r['compile_seconds']:.1f} | {1e3 * r['run_seconds']:.3g} |"
+            )
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -70,6 +70,8 @@ _EXPORTS = {
     "OPTIONS": "_problems.schema",
     "options_table": "_problems.schema",
     "Problem": "_problems.problem",
+    "OptimizeRun": "_studies.optimize_run",
+    "optimize": "_studies.optimize_run",
     "OptimizationResult": "_problems.boom",
     "optimize_motion": "_problems.boom",
     "solve_constrained_motion": "_problems.boom",
@@ -211,6 +213,8 @@ if TYPE_CHECKING:
     from ._studies.batch import solve_batch as solve_batch
     from ._studies.batch import solve_point as solve_point
     from ._studies.grid import parse_values as parse_values
+    from ._studies.optimize_run import OptimizeRun as OptimizeRun
+    from ._studies.optimize_run import optimize as optimize
     from ._studies.robust import OpenLoopResponse as OpenLoopResponse
     from ._studies.robust import RobustCriterion as RobustCriterion
     from ._studies.robust import open_loop_response as open_loop_response

@@ -118,3 +118,22 @@ def test_unconverged_run_is_an_error(tmp_path):
     result = CliRunner().invoke(main, args)
     assert result.exit_code != 0 and "converge" in result.output
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_library_optimize_takes_the_problem_the_cli_takes(tmp_path):
+    """`jboom.optimize(jboom.Problem(...))` is `jboom optimize` with the same options: the same
+    summary, and the RMS torque of the Euler-Poisson optimum (design notes, solve_bvp)."""
+    import jboom
+
+    run = jboom.optimize(jboom.Problem(duration=3.0))
+    assert run.result.converged
+    np.testing.assert_allclose(run.summary["rms_torque"], 19675.11, rtol=1e-6)
+    out = tmp_path / "out"
+    done = CliRunner().invoke(
+        main, ["optimize", "--duration", "3", "--json", "--no-plots", "--out", str(out)]
+    )
+    assert done.exit_code == 0, done.output
+    cli = json.loads(done.output)
+    for key in ("criterion", "rms_torque", "phi_min", "phi_max", "residual_amplitude"):
+        np.testing.assert_allclose(run.summary[key], cli[key], rtol=1e-12)

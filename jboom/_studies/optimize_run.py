@@ -20,7 +20,7 @@ from .._problems.problem import Problem
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
 from .._simulation.measures import Measures, measure, save_points_for
 
-__all__ = ["OptimizeRun", "run_optimize"]
+__all__ = ["OptimizeRun", "optimize", "run_optimize"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +94,22 @@ def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
     jax.block_until_ready(
         _simulate_and_measure(params, start, config.frame_start, config.n_save, settings)
     )
+
+
+def optimize(problem: Problem | None = None) -> OptimizeRun:
+    """Solve `problem` (a `jboom.Problem`; default: the paper's case) as `jboom optimize` does:
+    optimize the motion (boom or cylinder mode, with its criterion and constraints), simulate
+    both equations of motion on a grid fine enough for `jboom.measure`, check the result and
+    summarise it.
+
+    **Returns:** an `OptimizeRun`: `result` (the optimizer's `OptimizationResult`),
+    `simulation` (the time histories), `summary` (the JSON summary of `jboom optimize --json`:
+    criterion, RMS and peak torque, the extremes of the continuous solution, the residual
+    amplitude, convergence) and `arrays()` (what `arrays.npz` holds).
+
+    Raises a `jboom.JboomError` naming the value and the fix on bad input or a failed solve.
+    """
+    return run_optimize(Problem() if problem is None else problem)
 
 
 def run_optimize(config: Problem) -> OptimizeRun:

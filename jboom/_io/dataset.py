@@ -92,11 +92,11 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
                 fields[name].reshape(*shape, -1) * scale,
                 {"units": unit},
             )
-    import jboom
+    from importlib.metadata import version
 
     attrs = {
         "title": "jboom sweep",
-        "jboom_version": jboom.__version__,
+        "jboom_version": version("jboom"),
         "config": json.dumps(config.to_dict()),
         "config_hash": config.hash,
         "provenance": json.dumps(provenance),

@@ -212,6 +212,18 @@ def _slsqp_from_quintic(ref, constraints, maxiter):
         constraints=constraints,
         options={"ftol": 1e-13, "maxiter": maxiter},
     )
+    if done.status == 8:
+        # SLSQP's line search can stall at the round-off of its ftol ("positive directional
+        # derivative") next to the optimum; scipy's trust-region interior-point method then
+        # finishes the solve from there, to its own first-order optimality test.
+        done = scipy.optimize.minimize(
+            ref.loss,
+            done.x,
+            jac=True,
+            method="trust-constr",
+            constraints=constraints,
+            options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 2000},
+        )
     assert done.success, done.message
     return S * np.sqrt(done.fun), done.x
 

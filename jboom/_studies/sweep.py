@@ -293,7 +293,6 @@ def run_sweep(
 
     from .._io.dataset import build_dataset, write_netcdf
     from .._io.provenance import provenance
-    from .._simulation.measures import save_points_for
     from .batch import FrameSettings, broadcast_batch, frame_steps, solve_batch
 
     out = Path(out)
@@ -314,7 +313,6 @@ def run_sweep(
         steps_per_period=runner["steps_per_period"],
         min_steps=runner["min_steps"],
         max_steps=int(steps.max()),
-        n_grid=max(1001, save_points_for(params, manoeuvre.duration)),
         frame_start=config.problem.frame_start,
         n_save=config.problem.n_save,
     )

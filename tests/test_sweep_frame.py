@@ -67,7 +67,7 @@ def _scipy_criterion(coefficients, stiffness):
     (its residual term is $A_{res}$ over the scale $S/K$, $K = c l_2^2$), and $A_{res}$, from
     the scipy reference."""
     motion = jboom.BoomMotion(np.asarray(coefficients), 1.0, SPACE.degree)  # a container
-    ref = reference(motion, stiffness, "zero", 2)
+    ref = reference(motion, stiffness, "zero")
     K = stiffness * 2.0**2
     residual = ref["residual_amplitude"]
     return math.hypot(ref["rms_torque"], K * residual), residual

@@ -20,7 +20,7 @@ from .._problems.problem import Problem
 from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
 from .._simulation.measures import Measures, measure, save_points_for
 
-__all__ = ["OptimizeRun", "optimize", "run_optimize"]
+__all__ = ["OptimizeRun", "optimize"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,8 +96,8 @@ def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
     )
 
 
-def optimize(problem: Problem | None = None) -> OptimizeRun:
-    """Solve `problem` (a `jboom.Problem`; default: the paper's case) as `jboom optimize` does:
+def optimize(config: Problem | None = None) -> OptimizeRun:
+    """Solve `config` (a `jboom.Problem`; default: the paper's case) as `jboom optimize` does:
     optimize the motion (boom or cylinder mode, with its criterion and constraints), simulate
     both equations of motion on a grid fine enough for `jboom.measure`, check the result and
     summarise it.
@@ -109,11 +109,7 @@ def optimize(problem: Problem | None = None) -> OptimizeRun:
 
     Raises a `jboom.JboomError` naming the value and the fix on bad input or a failed solve.
     """
-    return run_optimize(Problem() if problem is None else problem)
-
-
-def run_optimize(config: Problem) -> OptimizeRun:
-    """Run the optimization described by `config`; raise a `JboomError` on any failure."""
+    config = Problem() if config is None else config
     if config.n_save < 2:
         raise ParameterError(
             f"n_save must be >= 2 for jboom optimize (its arrays and figures), got {config.n_save}."

@@ -54,7 +54,7 @@ def optimize(config_file, out, as_json, no_plots, **options):
         config = Problem(values)
         from .._io.files import json_bytes, npz_bytes, write_directory
         from .._io.provenance import provenance
-        from .._studies.optimize_run import run_optimize
+        from .._studies.optimize_run import optimize as run_optimize
 
         if not no_plots:  # ready matplotlib while XLA compiles (it releases the GIL)
             from .._io.plotting import warm_up

@@ -314,22 +314,8 @@ def minimize(
             grad = optax.tree.get(opt_state, "grad")
             return grad, previous, jnp.linalg.norm(grad), jnp.zeros((0,), grad.dtype)
 
-    if derivatives is None:
-        v0, g0 = jax.value_and_grad(objective)(start)
-        h0_current = (
-            jax.hessian(objective)(start)
-            if settings.method == "newton"
-            else jnp.zeros((0, 0), start.dtype)
-        )
-    else:
-        v0 = objective(start)
-        g0, h0_current = derivatives(start)
-    if settings.method == "newton":
-        d0, direction0 = newton_step(g0, h0_current)
-    else:
-        d0, direction0 = jnp.linalg.norm(g0), jnp.zeros((0,), g0.dtype)
     n_history = settings.max_iterations + 1
-    nan = jnp.full((n_history,), jnp.nan, dtype=v0.dtype)
+    nan = jnp.full((n_history,), jnp.nan, dtype=start.dtype)
     zero = jnp.asarray(0)
 
     def body(c: _Carry) -> _Carry:
@@ -356,21 +342,45 @@ def minimize(
             history_decrement=c.history_decrement.at[it].set(decrement),
         )
 
-    carry = _Carry(
-        x=start,
-        opt_state=optimizer.init(start),
-        direction=direction0,
-        curvature=h0_current,
-        value=v0,
-        grad=g0,
-        decrement=d0,
-        best=v0,
-        since_best=zero,
-        it=zero,
-        status=_status(v0, d0, zero, zero, settings),
-        history_value=nan.at[0].set(v0),
-        history_decrement=nan.at[0].set(d0),
-    )
+    if settings.method == "newton":
+        # The loop's first pass is the start's evaluation: a zero step, whose line search
+        # evaluates `x0` (accepted against an infinite previous value), then the derivatives
+        # there. Each function is traced once, in the loop.
+        inf = jnp.asarray(jnp.inf, start.dtype)
+        n = start.shape[0]
+        carry = _Carry(
+            x=start,
+            opt_state=optimizer.init(start),
+            direction=jnp.zeros_like(start),
+            curvature=jnp.zeros((n, n), start.dtype),
+            value=inf,
+            grad=jnp.zeros_like(start),
+            decrement=inf,
+            best=inf,
+            since_best=zero,
+            it=jnp.asarray(-1),
+            status=jnp.asarray(-1),
+            history_value=nan,
+            history_decrement=nan,
+        )
+    else:
+        v0, g0 = jax.value_and_grad(objective)(start)
+        d0 = jnp.linalg.norm(g0)
+        carry = _Carry(
+            x=start,
+            opt_state=optimizer.init(start),
+            direction=jnp.zeros((0,), g0.dtype),
+            curvature=jnp.zeros((0, 0), start.dtype),
+            value=v0,
+            grad=g0,
+            decrement=d0,
+            best=v0,
+            since_best=zero,
+            it=zero,
+            status=_status(v0, d0, zero, zero, settings),
+            history_value=nan.at[0].set(v0),
+            history_decrement=nan.at[0].set(d0),
+        )
     carry = jax.lax.while_loop(lambda c: c.status < 0, body, carry)
     return MinimizeResult(
         x=to_x(carry.x),

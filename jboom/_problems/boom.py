@@ -175,7 +175,11 @@ def solve_motion(
         result = minimize(lambda x: loss_at(x, *constants[:2]), constants[2], settings, hessian)
 
     free = _implicit_optimum(jax.grad(loss_at))(result.x, params, manoeuvre)
-    value = criterion_loss(free, params, manoeuvre)
+    # The optimizer's last value less the scale penalty: no new evaluation of the loss,
+    # which is traced only where a derivative is taken.
+    value = _evaluated(criterion_loss)(
+        result.value - space.scale_penalty(result.x), free, params, manoeuvre
+    )
     # The history holds loss + scale penalty; the penalty is ~0 after the first Newton steps.
     return OptimizationResult(
         motion=space.motion(free, manoeuvre),
@@ -186,6 +190,23 @@ def solve_motion(
         history=criterion.from_loss(constants[0], result.history_value),
         decrement_history=result.history_decrement,
     )
+
+
+def _evaluated(fun):
+    """`fun(*args)` given its value: `_evaluated(fun)(value, *args)` returns `value`, and its
+    derivative is that of `fun` at `args` (`value`'s own tangent is ignored)."""
+
+    @jax.custom_jvp
+    def evaluated(value, *args):
+        return value
+
+    @evaluated.defjvp
+    def _evaluated_jvp(primals, tangents):
+        value, *args = primals
+        _, d_value = jax.jvp(fun, tuple(args), tuple(tangents[1:]))
+        return value, d_value
+
+    return evaluated
 
 
 def _implicit_optimum(gradient):

@@ -54,6 +54,7 @@ _EXPORTS = {
     "GeometryError": "_errors",
     "JboomError": "_errors",
     "OptimizationError": "_errors",
+    "OutputFolderError": "_errors",
     "ParameterError": "_errors",
     "SimulationError": "_errors",
     "ConstraintViolation": "_criteria.constraints",
@@ -137,6 +138,7 @@ if TYPE_CHECKING:
     from ._errors import GeometryError as GeometryError
     from ._errors import JboomError as JboomError
     from ._errors import OptimizationError as OptimizationError
+    from ._errors import OutputFolderError as OutputFolderError
     from ._errors import ParameterError as ParameterError
     from ._errors import SimulationError as SimulationError
     from ._io.dataset import load_sweep as load_sweep

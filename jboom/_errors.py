@@ -1,6 +1,13 @@
 """Exceptions raised by jboom. Each message names the offending value and how to fix it."""
 
-__all__ = ["JboomError", "ParameterError", "GeometryError", "SimulationError", "OptimizationError"]
+__all__ = [
+    "JboomError",
+    "ParameterError",
+    "GeometryError",
+    "SimulationError",
+    "OptimizationError",
+    "OutputFolderError",
+]
 
 
 class JboomError(Exception):
@@ -21,3 +28,8 @@ class SimulationError(JboomError, RuntimeError):
 
 class OptimizationError(JboomError, RuntimeError):
     """The optimizer diverged (non-finite criterion) or failed to produce a usable motion."""
+
+
+class OutputFolderError(JboomError, OSError):
+    """An output folder cannot take a result: it holds something jboom would not replace, it
+    is in use by another run, or it cannot be written (checked before anything is computed)."""

@@ -6,10 +6,11 @@ import io
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .leftovers import clean_folder_leftovers, owner_tag
 
 __all__ = [
     "json_bytes",
@@ -46,14 +47,20 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 def write_directory(out: Path, files: dict[str, bytes]) -> list[Path]:
     """Write `files` (relative path -> content) as the folder `out`, atomically.
 
-    Everything is written into a fresh sibling folder first; only when all of it is on disk is
-    it renamed into place (replacing a previous `out`). An interrupted run leaves `out` as it was.
+    Everything is written into a fresh sibling folder `.NAME.partial-TAG` first; only when all
+    of it is on disk is it renamed into place (replacing a previous `out`, moved aside to
+    `.NAME.old-TAG` meanwhile). An interrupted run leaves `out` as it was; the next call for
+    the same `out` removes what a dead process left of these (`jboom._io.leftovers`). Whether
+    `out` may be replaced is the caller's decision (`jboom._io.folders.check_output_folder`).
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"output path {out} exists and is not a folder; choose another --out")
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    clean_folder_leftovers(out)
+    staging = out.parent / f".{out.name}.partial-{owner_tag()}"
+    staging.mkdir()
+    retired = None
     try:
         for name, content in files.items():
             path = staging / name
@@ -62,15 +69,19 @@ def write_directory(out: Path, files: dict[str, bytes]) -> list[Path]:
             with open(path, "rb+") as handle:
                 os.fsync(handle.fileno())
         if out.exists():
-            retired = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            retired = out.parent / f".{out.name}.old-{owner_tag()}"
+            retired.mkdir()
             os.replace(out, retired / out.name)
-            os.replace(staging, out)
-            shutil.rmtree(retired, ignore_errors=True)
-        else:
-            os.replace(staging, out)
+        os.replace(staging, out)
     except BaseException:
+        if retired is not None and (retired / out.name).exists() and not out.exists():
+            os.replace(retired / out.name, out)  # the previous folder back in place
         shutil.rmtree(staging, ignore_errors=True)
+        if retired is not None:
+            shutil.rmtree(retired, ignore_errors=True)
         raise
+    if retired is not None:
+        shutil.rmtree(retired, ignore_errors=True)
     return [out / name for name in files]
 
 
@@ -138,10 +149,12 @@ def write_benchmark(out, report: dict, table: str, docs: Path | None = None, nam
 
 def write_atomic(path: Path, content: bytes) -> None:
     """Write `content` to `path` through a synced temporary file in the same folder and an
-    `os.replace`: a reader (or a resumed run) sees the whole file or none."""
+    `os.replace`: a reader (or a resumed run) sees the whole file or none. The temporary file
+    is `.NAME.TAG.tmp` (`jboom._io.leftovers`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    temporary = path.parent / f".{path.name}.{owner_tag()}.tmp"
+    handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     try:
         with os.fdopen(handle, "wb") as file:
             file.write(content)

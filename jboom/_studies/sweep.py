@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import sys
 import time
 from collections.abc import Mapping
@@ -28,7 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import ParameterError
+from .._io.chunks import ChunkError, load_chunk, save_chunk, set_aside
 from .._io.files import json_bytes, write_atomic
+from .._io.folders import check_output_folder, check_writable, clear_folder, folder_kind
+from .._io.leftovers import clean_file_leftovers
+from .._io.lock import FolderLock
 from .._problems.problem import Problem
 from .._problems.schema import OPTIONS, check_keys, options_for
 from .grid import Axis, check_positive, chunk_slices, parse_values, product_points
@@ -223,51 +228,86 @@ def sweep_config_from_mapping(mapping: Mapping) -> SweepConfig:
 
 # -- files ----------------------------------------------------------------------------------
 
+#: the files a sweep writes at the top of its folder (`jboom plot` adds `sweep.png`)
+_FILES = ("sweep.json", "sweep.nc", "summary.json", "provenance.json", "sweep.png")
+
 
 def _chunk_path(out: Path, j: int) -> Path:
     return out / "chunks" / f"chunk-{j:05d}.npz"
 
 
-def prepare_folder(out: Path, config: SweepConfig) -> bool:
+def _say(text: str) -> None:
+    print(f"jboom sweep: {text}", file=sys.stderr, flush=True)
+
+
+def prepare_folder(out: Path, config: SweepConfig, overwrite: bool = False) -> bool:
     """Check `out` for `config` before anything is written. Returns whether `out` already
     holds this sweep (a resume). Raises `ParameterError` if it holds another sweep or other
-    files."""
+    files; with `overwrite`, removes them instead (a fresh start)."""
     out = Path(out)
     record = out / "sweep.json"
     if out.exists() and not out.is_dir():
         raise ParameterError(f"output path {out} exists and is not a folder; choose another --out.")
-    if record.exists():
+    kind, entries = folder_kind(out)
+    if kind == "sweep":
         stored = json.loads(record.read_text())
-        if stored.get("config_hash") != config.hash:
+        if stored.get("config_hash") == config.hash:
+            return True
+        if not overwrite:
             old, new = stored.get("config", {}), config.to_dict()
             differing = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
             raise ParameterError(
                 f"output folder {out} holds a different sweep (config hash "
                 f"{stored.get('config_hash')} != {config.hash}; differing: {differing}). "
-                "Nothing was written: choose another --out, or delete that folder."
+                "Nothing was written: choose another --out, or pass --overwrite to replace it."
             )
-        return True
-    if out.exists() and any(out.iterdir()):
+    elif kind not in ("missing", "empty") and not overwrite:
         raise ParameterError(
-            f"output folder {out} is not empty and holds no sweep.json; choose another --out."
+            f"output folder {out} is not empty and holds no sweep.json ({entries[:5]}); choose "
+            "another --out, or pass --overwrite to replace it."
         )
+    if kind not in ("missing", "empty"):
+        _say(f"--overwrite: removing what {out} held ({len(entries)} entries)")
+        clear_folder(out)
     return False
 
 
-def _save_chunk(path: Path, index: np.ndarray, fields: dict[str, np.ndarray]) -> None:
-    import io
-
-    buffer = io.BytesIO()
-    np.savez(buffer, index=index, **fields)
-    write_atomic(path, buffer.getvalue())
+def _clean_leftovers(out: Path) -> None:
+    """Remove what a killed run left in `out`: its temporary files (`jboom._io.leftovers`)."""
+    clean_file_leftovers(out, [re.escape(name) for name in _FILES])
+    clean_file_leftovers(out / "chunks", [r"chunk-\d{5}\.npz"])
 
 
-def _load_chunk(path: Path, index: np.ndarray) -> dict[str, np.ndarray]:
-    with np.load(path) as data:
-        stored = data["index"]
-        if not np.array_equal(stored, index):
-            raise ParameterError(f"chunk file {path} holds other points than expected; delete it.")
-        return {k: data[k] for k in data.files if k != "index"}
+def _field_names() -> set[str]:
+    from .batch import PointResult
+
+    return {f.name for f in dataclasses.fields(PointResult)}
+
+
+def _set_aside(out: Path, j: int, reason) -> None:
+    """Move chunk `j`'s file to `chunks/damaged/`, saying so in one line."""
+    path = _chunk_path(out, j)
+    target = set_aside(path)
+    _say(
+        f"{path.relative_to(out)} is unusable: {reason}. Moved to {target.relative_to(out)}; "
+        "computing it again."
+    )
+
+
+def _verify_chunks(out: Path, chunks, config_hash: str) -> list[int]:
+    """Check every chunk file on disk (`load_chunk`); move the damaged or foreign ones aside.
+    Returns the chunks moved."""
+    names, moved = _field_names(), []
+    for j, index in enumerate(chunks):
+        path = _chunk_path(out, j)
+        if not path.exists():
+            continue
+        try:
+            load_chunk(path, index, config_hash, names)
+        except ChunkError as error:
+            _set_aside(out, j, error)
+            moved.append(j)
+    return moved
 
 
 def point_fields(result) -> dict[str, np.ndarray]:
@@ -283,20 +323,38 @@ def run_sweep(
     devices=None,
     criterion=None,
     argv: list[str] | None = None,
+    overwrite: bool = False,
 ) -> dict:
     """Run (or resume) the sweep `config` into the folder `out`; returns the summary.
 
     `criterion` defaults to `config.criterion()`; any criterion pytree works (its array leaves
     are shared by every point).
+
+    The folder is checked first (`jboom._io.folders.check_output_folder`): missing, empty, or
+    a sweep's (resumed if it is this one); anything else is refused unless `overwrite`, which
+    removes what it holds. The run holds the folder's lock (`jboom._io.lock.FolderLock`)
+    throughout: a second run into the same folder is refused while this one lives. A chunk
+    file found damaged or foreign (`jboom._io.chunks.load_chunk`) is moved to
+    `chunks/damaged/` and computed again; the summary lists them under `chunks_set_aside`.
     """
+    out = Path(out)
+    check_output_folder(out, "sweep", overwrite)
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out, "jboom sweep") as lock:
+        if lock.previous is not None:
+            _say(f"{out}: {lock.describe_previous()}")
+        return _run_locked(config, out, progress, devices, criterion, argv, overwrite)
+
+
+def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> dict:
     from tqdm import tqdm
 
     from .._io.dataset import build_dataset, write_netcdf
     from .._io.provenance import provenance
     from .batch import FrameSettings, broadcast_batch, frame_steps, solve_batch
 
-    out = Path(out)
-    resumed = prepare_folder(out, config)
+    resumed = prepare_folder(out, config, overwrite)
+    _clean_leftovers(out)
     criterion = config.criterion() if criterion is None else criterion
     params, manoeuvre = config.batch()
     runner = config.runner
@@ -322,8 +380,9 @@ def run_sweep(
         record = {"config": config.to_dict(), "config_hash": config.hash}
         record.update(points=config.n_points, chunks=len(chunks))
         write_atomic(out / "sweep.json", json_bytes(record))
-    for stale in (out / "chunks").glob(".*.tmp"):  # left by a killed run: never a chunk
-        stale.unlink(missing_ok=True)
+    set_aside_now = _verify_chunks(out, chunks, config.hash)
+    (out / "chunks").mkdir(exist_ok=True)
+    check_writable(out / "chunks")
     space, settings = config.space(), config.minimize_settings()
     start = time.perf_counter()
     done = [j for j in range(len(chunks)) if _chunk_path(out, j).exists()]
@@ -337,35 +396,47 @@ def run_sweep(
         dynamic_ncols=True,
     )
     first_chunk_seconds = None
-    computed = 0
+    computed = []
     with bar:
-        for j, index in enumerate(chunks):
-            path = _chunk_path(out, j)
-            if path.exists():
-                continue
-            padded = np.concatenate([index, np.full(runner["chunk_size"] - index.size, index[-1])])
-            t0 = time.perf_counter()
-            result = solve_batch(
-                *_take_points((params, manoeuvre), padded),
-                space,
-                broadcast_batch(criterion, padded.size),
-                settings,
-                frame,
-                devices,
-            )
-            fields = {k: v[: index.size] for k, v in point_fields(result).items()}
-            _save_chunk(path, index, fields)
-            if first_chunk_seconds is None:
-                first_chunk_seconds = time.perf_counter() - t0
-            computed += 1
-            bar.update(index.size)
+        for _ in range(2):  # a second pass recomputes chunks unlike this run's (`_gather`)
+            for j, index in enumerate(chunks):
+                path = _chunk_path(out, j)
+                if path.exists():
+                    continue
+                padded = np.concatenate(
+                    [index, np.full(runner["chunk_size"] - index.size, index[-1])]
+                )
+                t0 = time.perf_counter()
+                result = solve_batch(
+                    *_take_points((params, manoeuvre), padded),
+                    space,
+                    broadcast_batch(criterion, padded.size),
+                    settings,
+                    frame,
+                    devices,
+                )
+                fields = {k: v[: index.size] for k, v in point_fields(result).items()}
+                save_chunk(path, index, fields, config.hash)
+                if first_chunk_seconds is None:
+                    first_chunk_seconds = time.perf_counter() - t0
+                computed.append(j)
+                bar.update(index.size)
+            fields, unlike = _gather(out, chunks, config, computed[0] if computed else 0)
+            if not unlike:
+                break
+            for j in unlike:
+                _set_aside(out, j, "its fields' shapes or dtypes differ from this run's")
+                bar.update(-len(chunks[j]))
+            set_aside_now += unlike
+        else:
+            raise ParameterError(f"the chunk files in {out / 'chunks'} do not agree; rerun.")
     seconds = time.perf_counter() - start
-    fields = _gather(out, chunks, config.n_points)
     record = provenance(argv)
     dataset = build_dataset(config, fields, steps, record)
     write_netcdf(dataset, out / "sweep.nc")
-    summary = summarise(config, fields, seconds, computed, len(chunks), first_chunk_seconds)
+    summary = summarise(config, fields, seconds, len(computed), len(chunks), first_chunk_seconds)
     summary.update(output_dir=str(out), resumed=resumed)
+    summary.update(chunks_set_aside=[_chunk_path(out, j).name for j in set_aside_now])
     write_atomic(out / "provenance.json", json_bytes(record))
     write_atomic(out / "summary.json", json_bytes(summary))
     return summary
@@ -378,19 +449,38 @@ def _take_points(tree, index):
     return jax.tree.map(lambda x: x[index] if eqx.is_array(x) else x, tree)
 
 
-def _gather(out: Path, chunks, n_points: int) -> dict[str, np.ndarray]:
-    """Every point's fields, assembled from the chunk files (each point exactly once)."""
-    fields, seen = {}, np.zeros(n_points, dtype=int)
+def _signature(data: dict[str, np.ndarray]) -> dict:
+    return {name: (value.dtype.str, value.shape[1:]) for name, value in data.items()}
+
+
+def _gather(out: Path, chunks, config, reference: int):
+    """Every point's fields, assembled from the chunk files (verified: `load_chunk`; each
+    point exactly once), and the chunks whose fields' dtypes or trailing shapes differ from
+    those of chunk `reference` (none: the fields are complete)."""
+    names = _field_names()
+    loaded = {}
     for j, index in enumerate(chunks):
-        data = _load_chunk(_chunk_path(out, j), index)
+        try:
+            loaded[j] = load_chunk(_chunk_path(out, j), index, config.hash, names)
+        except (ChunkError, FileNotFoundError) as error:
+            raise ParameterError(
+                f"chunk file {_chunk_path(out, j)} changed during the run ({error}); rerun the "
+                "same command to compute it again."
+            ) from None
+    expected = _signature(loaded[reference])
+    unlike = [j for j, data in loaded.items() if _signature(data) != expected]
+    if unlike:
+        return None, unlike
+    fields, seen = {}, np.zeros(config.n_points, dtype=int)
+    for j, index in enumerate(chunks):
         seen[index] += 1
-        for name, value in data.items():
+        for name, value in loaded[j].items():
             if name not in fields:
-                fields[name] = np.zeros((n_points, *value.shape[1:]), dtype=value.dtype)
+                fields[name] = np.zeros((config.n_points, *value.shape[1:]), dtype=value.dtype)
             fields[name][index] = value
     if not np.all(seen == 1):
         raise ParameterError("the chunk files do not cover every point exactly once.")
-    return fields
+    return fields, []
 
 
 def summarise(config, fields, seconds, computed, n_chunks, first_chunk_seconds) -> dict:

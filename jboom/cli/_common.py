@@ -1,6 +1,7 @@
 """What every `jboom` command shares: its options generated from the schema
-(`schema_options`) and their values merged with a `--config` file (`command_values`), JAX's
-configuration for the command line, the `--weight TERM=W` parser, and the error exit."""
+(`schema_options`) and their values merged with a `--config` file (`command_values`), the
+output folder's options (`output_options`), JAX's configuration for the command line, the
+`--weight TERM=W` parser, and the error exit."""
 
 from __future__ import annotations
 
@@ -78,6 +79,29 @@ def parse_weights(values) -> dict:
         if not sep:
             raise click.BadParameter(f"expected TERM=WEIGHT (e.g. residual=10), got {item!r}.")
     return weights
+
+
+def output_options(default: Path, help_text: str):
+    """A decorator adding `--out DIR` (default `default`, described by `help_text`) and
+    `--overwrite` (`jboom._io.folders.check_output_folder`)."""
+
+    def decorate(function):
+        function = click.option(
+            "--overwrite",
+            is_flag=True,
+            help="Replace an --out folder that holds anything but this command's result "
+            "(a user's files, the other command's result). A folder in use by a running "
+            "sweep is refused even then.",
+        )(function)
+        return click.option(
+            "--out",
+            type=click.Path(file_okay=False, path_type=Path),
+            default=default,
+            show_default=True,
+            help=help_text,
+        )(function)
+
+    return decorate
 
 
 def fail(error: Exception) -> None:

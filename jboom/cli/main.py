@@ -3,7 +3,9 @@
 `jboom optimize` optimizes the boom's luffing motion (default: the paper's case, 45 deg -> 85 deg
 in 1 s, RMS torque criterion) and writes arrays, configuration, provenance and figures to the
 output folder. Errors in the input give a message naming the value and a non-zero exit status,
-and nothing is written.
+and nothing is written. The output folder is checked before anything is computed
+(`jboom._io.folders`): a folder holding anything but a `jboom optimize` result is refused
+unless `--overwrite` is given.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from pathlib import Path
 import click
 
 from .._errors import JboomError
-from ._common import command_values, configure_jax, fail, schema_options
+from .._io.folders import MANIFEST, check_output_folder, manifest_bytes
+from ._common import command_values, configure_jax, fail, output_options, schema_options
 from .sweep import plot, sweep
 
 
@@ -33,20 +36,21 @@ def main() -> None:
     help="JSON or TOML file of option keys (docs/problem.md); command-line options "
     "override it key by key, --weight term by term.",
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("results/optimize"),
-    help="Output folder (replaced as a whole when the run succeeds).",
+@output_options(
+    Path("results/optimize"),
+    "Output folder, replaced as a whole when the run succeeds: it must be missing, empty, or "
+    "hold a jboom optimize result and nothing else (else refused before anything is "
+    "computed; see --overwrite).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-plots", is_flag=True, help="Do not draw figures.")
-def optimize(config_file, out, as_json, no_plots, **options):
+def optimize(config_file, out, overwrite, as_json, no_plots, **options):
     """Optimize the boom's motion for the minimum RMS drive torque (paper eq. 5), or for the
     torque-rate criterion (--rate-weight) or a weighted sum of terms (--weight); with
     --mode cylinder, the cylinder's command psi(t) for a rest-to-rest move."""
     try:
         values = command_values(config_file, options, "optimize")
+        check_output_folder(out, "optimize", overwrite)  # before JAX is imported
         # Before any JAX array exists: the problem's checks build some
         configure_jax(quick_compile=True)
         from .._problems.problem import Problem
@@ -81,6 +85,8 @@ def optimize(config_file, out, as_json, no_plots, **options):
             if config.mode == "cylinder":
                 title += "\ncylinder mode: the command is ψ(t), frame at rest at both ends"
             files["overview.png"] = figure_png(overview_figure(arrays, title))
+        files[MANIFEST] = manifest_bytes("optimize", files)
+        check_output_folder(out, "optimize", overwrite)  # still so (nothing else wrote there)
         write_directory(out, files)
     except (JboomError, OSError) as error:
         fail(error)

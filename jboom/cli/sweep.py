@@ -15,7 +15,8 @@ from pathlib import Path
 import click
 
 from .._errors import JboomError
-from ._common import command_values, configure_jax, fail, schema_options
+from .._io.folders import check_output_folder
+from ._common import command_values, configure_jax, fail, output_options, schema_options
 
 
 @click.command()
@@ -28,27 +29,39 @@ from ._common import command_values, configure_jax, fail, schema_options
     "swept option is an axis); command-line options override it key by key, --weight term "
     "by term.",
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("results/sweep"),
-    show_default=True,
-    help="Output folder (a killed run resumes in it).",
+@output_options(
+    Path("results/sweep"),
+    "Output folder: missing, empty, or a sweep's (the same sweep resumes in it; another "
+    "sweep's, or any other folder, is refused before anything is computed: see "
+    "--overwrite). Locked while the sweep runs.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
-def sweep(config_file, out, as_json, no_progress, **options):
+def sweep(config_file, out, overwrite, as_json, no_progress, **options):
     """Optimize and simulate every point of a parameter grid (batched, chunked, resumable).
 
     Example: jboom sweep --stiffness 1e5:1e7:64:log --duration 1,3 --out results/stiffness
+
+    \b
+    The --out folder:
+    - missing or empty: the sweep starts there;
+    - the same sweep (same configuration hash in its sweep.json): it resumes, computing only
+      the chunks not on disk; a damaged or foreign chunk file is moved to chunks/damaged/
+      and computed again;
+    - another sweep, a jboom optimize result, or anyone's other files: refused, nothing is
+      computed or written; --overwrite removes what it holds and starts afresh;
+    - in use by a running sweep (its lock, .jboom.lock): refused, --overwrite or not; a lock
+      left by a dead process is taken over.
+    Temporary files left by a killed run are removed at the next run.
     """
     try:
         values = command_values(config_file, options, "sweep")
+        check_output_folder(out, "sweep", overwrite)  # before JAX is imported
         configure_jax()
         from .._studies.sweep import SweepConfig, run_sweep
 
         config = SweepConfig.from_mapping(values)
-        summary = run_sweep(config, out, progress=not no_progress)
+        summary = run_sweep(config, out, progress=not no_progress, overwrite=overwrite)
     except (JboomError, OSError) as error:
         fail(error)
     if as_json:

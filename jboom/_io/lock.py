@@ -1,0 +1,156 @@
+"""A lock on an output folder: one `jboom sweep` at a time writes into it.
+
+The lock is an advisory `fcntl.flock` on the file `.jboom.lock` in the folder, which records
+its holder (`pid`, `host`, `command`, `started`). The kernel releases a `flock` when its
+holder dies, however it dies (SIGKILL included), so a lock left by a dead process is free:
+the next run takes it over and says whose it was. The holder removes the file when it
+releases the lock; a process that locked a file just removed checks that the path still
+names the file it holds (same inode) and starts again otherwise.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import json
+import os
+import time
+from pathlib import Path
+
+from .._errors import OutputFolderError
+from .leftovers import host_name, owner_alive
+
+__all__ = ["LOCK_NAME", "FolderInUseError", "FolderLock", "lock_holder"]
+
+#: the lock file's name inside the locked folder
+LOCK_NAME = ".jboom.lock"
+
+
+class FolderInUseError(OutputFolderError):
+    """Another running process holds the lock on an output folder."""
+
+
+def _describe(holder: dict | None) -> str:
+    if not holder:
+        return "another process (its record is not readable yet)"
+    text = f"{holder.get('command', 'jboom')} (pid {holder.get('pid')} on {holder.get('host')}"
+    if holder.get("started"):
+        text += f", started {holder['started']}"
+    return text + ")"
+
+
+def _read(path: Path) -> dict | None:
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def _in_use(folder: Path, holder: dict | None) -> FolderInUseError:
+    return FolderInUseError(
+        f"output folder {folder} is in use by {_describe(holder)}. Nothing was written: wait "
+        "for it to finish, or choose another --out."
+    )
+
+
+def _flock(fd: int, folder: Path, flags: int) -> bool:
+    """`flock(fd, flags | LOCK_NB)`: whether it was granted. A file system that cannot lock
+    is an `OSError` naming the folder."""
+    try:
+        fcntl.flock(fd, flags | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    except OSError as error:
+        if error.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+            return False
+        raise OutputFolderError(
+            f"output folder {folder} cannot hold a lock ({error.strerror}): nothing was "
+            "computed. Choose another --out (on a local file system)."
+        ) from error
+    return True
+
+
+def lock_holder(folder: Path) -> dict | None:
+    """The record of the running process that holds `folder`'s lock, or `None` if the lock
+    is free (or the folder has none). Takes nothing: a shared lock is tried and released."""
+    path = Path(folder) / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    try:
+        if _flock(fd, Path(folder), fcntl.LOCK_SH):
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            return None
+        return _read(path) or {}
+    finally:
+        os.close(fd)
+
+
+class FolderLock(contextlib.AbstractContextManager):
+    """`with FolderLock(folder, "jboom sweep") as lock:` holds `folder`'s lock for the block
+    (the folder must exist). Raises `FolderInUseError` naming the holder if another running
+    process holds it, or an `OSError` if the folder cannot hold a lock (not writable, or a
+    file system without `flock`). `lock.previous` is the record of the dead process whose
+    lock was taken over, if any."""
+
+    def __init__(self, folder: Path, command: str):
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self.command = command
+        self.previous: dict | None = None
+        self._fd: int | None = None
+
+    def __enter__(self) -> FolderLock:
+        for _ in range(100):
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as error:
+                raise OutputFolderError(
+                    f"output folder {self.folder} cannot hold a lock ({error.strerror}). "
+                    "Nothing was computed: choose another --out."
+                ) from None
+            try:
+                granted = _flock(fd, self.folder, fcntl.LOCK_EX)
+            except BaseException:
+                os.close(fd)
+                raise
+            if not granted:
+                os.close(fd)
+                raise _in_use(self.folder, _read(self.path))
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                break
+            os.close(fd)  # released and removed meanwhile: lock the new file
+        else:  # pragma: no cover - a lock changing hands a hundred times in a row
+            raise _in_use(self.folder, _read(self.path))
+        previous = _read(self.path)
+        if previous and not owner_alive(int(previous.get("pid", -1)), previous.get("host")):
+            self.previous = previous
+        record = {
+            "pid": os.getpid(),
+            "host": host_name(),
+            "command": self.command,
+            "started": time.strftime("%Y-%m-%d %H:%M:%S %z"),
+        }
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, json.dumps(record).encode(), 0)
+        os.fsync(self._fd)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+            os.close(self._fd)
+            self._fd = None
+
+    def describe_previous(self) -> str:
+        """`"took over the lock left by jboom sweep (pid N on HOST, ...), no longer running"`."""
+        return f"took over the lock left by {_describe(self.previous)}, no longer running"

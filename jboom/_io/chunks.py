@@ -60,10 +60,11 @@ def save_chunk(path: Path, index, fields: dict[str, np.ndarray], config_hash: st
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
-    if path.stat().st_size == 0:
+    content = path.read_bytes()
+    if not content:
         raise ChunkError("it is empty, 0 bytes")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with np.load(io.BytesIO(content), allow_pickle=False) as data:
             return {name: data[name] for name in data.files}
     except Exception as error:  # noqa: BLE001 - whatever a damaged archive raises
         raise ChunkError(

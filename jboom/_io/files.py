@@ -73,12 +73,14 @@ def write_directory(out: Path, files: dict[str, bytes]) -> list[Path]:
             retired.mkdir()
             os.replace(out, retired / out.name)
         os.replace(staging, out)
-    except BaseException:
+    except BaseException as error:
         if retired is not None and (retired / out.name).exists() and not out.exists():
             os.replace(retired / out.name, out)  # the previous folder back in place
         shutil.rmtree(staging, ignore_errors=True)
         if retired is not None:
             shutil.rmtree(retired, ignore_errors=True)
+        if isinstance(error, OSError) and error.errno is not None:
+            raise OSError(error.errno, f"{error.strerror}; not written", str(out)) from error
         raise
     if retired is not None:
         shutil.rmtree(retired, ignore_errors=True)
@@ -162,6 +164,8 @@ def write_atomic(path: Path, content: bytes) -> None:
             os.fsync(file.fileno())
         os.chmod(temporary, 0o644)
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         Path(temporary).unlink(missing_ok=True)
+        if isinstance(error, OSError) and error.errno is not None:
+            raise OSError(error.errno, f"{error.strerror}; not written", str(path)) from error
         raise

@@ -13,8 +13,10 @@ and anything else (a user's files, a result of the other command, a file) is ref
 `OutputFolderError` naming the folder and what it holds, unless `overwrite` is given. A
 folder in use by a running sweep (its lock, `jboom._io.lock`) is refused even then.
 `jboom optimize` replaces its folder by a rename, so it refuses the current working folder
-(`--out .`) or one holding it. The folder (or the nearest folder above it that exists) must
-be writable: a temporary entry is made and removed there.
+(`--out .`) or one holding it, and first removes (or, for a previous folder moved aside,
+restores) what a killed write left beside it (`jboom._io.leftovers`). The folder (or the
+nearest folder above it that exists) must be writable: a temporary entry is made and removed
+there.
 
 This module imports neither NumPy nor JAX: the command line runs these checks first.
 """
@@ -26,7 +28,7 @@ import shutil
 from pathlib import Path
 
 from .._errors import OutputFolderError
-from .leftovers import is_temporary, owner_tag
+from .leftovers import clean_folder_leftovers, is_temporary, owner_tag
 from .lock import LOCK_NAME, FolderInUseError, lock_holder
 
 __all__ = ["MANIFEST", "check_output_folder", "clear_folder", "folder_kind", "manifest_bytes"]
@@ -154,6 +156,8 @@ def check_output_folder(out: Path, command: str, overwrite: bool = False) -> str
     `out` (the rules of this module), before anything is computed. Returns the folder's kind
     (`folder_kind`); raises an `OutputFolderError` naming the folder and what it holds."""
     out = Path(out)
+    if command == "optimize":  # a previous folder a killed write left aside goes back first
+        clean_folder_leftovers(out)
     kind, entries = folder_kind(out)
     if kind == "file":
         raise OutputFolderError(_refusal(out, command, kind, entries, 0))

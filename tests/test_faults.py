@@ -127,7 +127,7 @@ def _optimize_folder(path: Path, extra: bool = False) -> Path:
     names = ["summary.json", "config.json", "arrays.npz"]
     for name in names:
         (path / name).write_text("{}")
-    (path / "jboom.json").write_bytes(manifest_bytes("optimize", names))
+    (path / "manifest.json").write_bytes(manifest_bytes("optimize", names))
     if extra:
         (path / "notes.txt").write_text("mine")
     return path
@@ -167,6 +167,15 @@ def test_out_dot_is_refused_by_optimize_with_a_clear_message(tmp_path):
     assert code == 1 and not jax_imported
     assert "is the current folder" in stderr and "Errno" not in stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sweep_runs_in_the_current_folder(copy, reference, monkeypatch):
+    monkeypatch.chdir(copy)
+    summary = run_sweep(_config(), Path("."), progress=False)
+    assert summary["resumed"] and summary["chunks_computed"] == 0
+    _assert_same_results(copy, reference)
+    with pytest.raises(OutputFolderError, match="is the current folder"):
+        write_directory(Path("."), {"a.txt": b"x"})
 
 
 def test_accepted_folders_and_overwrite(tmp_path):
@@ -502,8 +511,15 @@ def replace(source, target):  # killed once the previous folder is moved aside
     real_replace(source, target)
     if MOMENT == "replace" and ".old-" in str(target):
         die()
+real_fsync, synced = os.fsync, []
+def fsync(fd):  # killed once the staging folder holds one complete file
+    if MOMENT == "staging" and ".partial-" in os.readlink(f"/proc/self/fd/{fd}"):
+        synced.append(fd)
+        if len(synced) == 2:
+            die()
+    real_fsync(fd)
 files.write_atomic = jboom._io.chunks.write_atomic = write_atomic
-os.replace = replace
+os.replace, os.fsync = replace, fsync
 if MOMENT == "compute":  # killed while the optimizer compiles
     import jboom._studies.optimize_run as run
     real_optimize = run.optimize
@@ -552,14 +568,18 @@ def test_a_sweep_killed_while_writing_resumes_to_the_same_results(reference, tmp
 
 
 @pytest.mark.slow
-def test_optimize_killed_while_computing_or_replacing_loses_no_result(tmp_path):
+def test_optimize_killed_while_computing_or_writing_loses_no_result(tmp_path):
     out = tmp_path / "run"
     args = ["optimize", "--n-control", "8", "--duration", "0.5", "--no-plots", "--out", str(out)]
     assert CliRunner().invoke(main, args).exit_code == 0
     previous = _tree(out)
     _killed("compute", "2", args)
     assert _tree(out) == previous and sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    _killed("staging", "", args)
+    assert _tree(out) == previous
+    (staging,) = tmp_path.glob(".run.partial-*")  # left by the dead process
     _killed("replace", "", [*args[:-2], "--duration", "0.6", "--out", str(out)])
+    assert not staging.exists()  # cleaned by the next run
     assert not out.exists()  # killed between the two renames: the previous folder is aside
     result = CliRunner().invoke(
         main, [*args[:-2], "--duration", "0.6", "--json", "--out", str(out)]

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import OutputFolderError
+from .folders import holds_working_folder, working_folder_message
 from .leftovers import clean_folder_leftovers, owner_tag
 
 __all__ = [
@@ -56,6 +58,9 @@ def write_directory(out: Path, files: dict[str, bytes]) -> list[Path]:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"output path {out} exists and is not a folder; choose another --out")
+    if out.exists() and holds_working_folder(out):
+        raise OutputFolderError(working_folder_message(out, "write_directory"))
+    given, out = Path(out), Path(os.path.abspath(out))
     out.parent.mkdir(parents=True, exist_ok=True)
     clean_folder_leftovers(out)
     staging = out.parent / f".{out.name}.partial-{owner_tag()}"
@@ -84,7 +89,7 @@ def write_directory(out: Path, files: dict[str, bytes]) -> list[Path]:
         raise
     if retired is not None:
         shutil.rmtree(retired, ignore_errors=True)
-    return [out / name for name in files]
+    return [given / name for name in files]
 
 
 def write_experiment(

@@ -3,7 +3,7 @@
 A command's `--out` folder is taken when it is
 
 - missing, or empty;
-- a result of the same command, recognised by the record jboom writes there: `jboom.json`
+- a result of the same command, recognised by the record jboom writes there: `manifest.json`
   (`{"command": "optimize", "files": [...]}`) for `jboom optimize`, whose folder is replaced
   as a whole and so must hold nothing but the files it lists; `sweep.json` (the
   configuration and its hash) for `jboom sweep`, which resumes in it (its own checks then
@@ -31,10 +31,18 @@ from .._errors import OutputFolderError
 from .leftovers import clean_folder_leftovers, is_temporary, owner_tag
 from .lock import LOCK_NAME, FolderInUseError, lock_holder
 
-__all__ = ["MANIFEST", "check_output_folder", "clear_folder", "folder_kind", "manifest_bytes"]
+__all__ = [
+    "MANIFEST",
+    "check_output_folder",
+    "check_writable",
+    "clear_folder",
+    "folder_kind",
+    "holds_working_folder",
+    "manifest_bytes",
+]
 
 #: the record of a `jboom optimize` folder: the command and the files it wrote
-MANIFEST = "jboom.json"
+MANIFEST = "manifest.json"
 #: the record of a `jboom sweep` folder (`jboom._studies.sweep`)
 SWEEP_RECORD = "sweep.json"
 #: what `jboom optimize` wrote before its folders held a manifest
@@ -122,9 +130,19 @@ def _refusal(out: Path, command: str, kind: str, entries: list[str], total: int)
     return f"output folder {out} {what}. Nothing was computed or written: {fix}."
 
 
-def _holds_working_folder(out: Path) -> bool:
+def holds_working_folder(out: Path) -> bool:
+    """Whether the folder `out` is the current working folder or holds it."""
     here, target = Path.cwd().resolve(), out.resolve()
     return here == target or target in here.parents
+
+
+def working_folder_message(out: Path, what: str) -> str:
+    """The refusal of the current folder (or one holding it) as a folder `what` replaces."""
+    return (
+        f"--out {out} is the current folder (or holds it), which {what} would replace as a "
+        "whole. Nothing was computed or written: choose a folder inside it, e.g. --out "
+        "results/run."
+    )
 
 
 def _probe(folder: Path) -> None:
@@ -170,12 +188,8 @@ def check_output_folder(out: Path, command: str, overwrite: bool = False) -> str
                 f"{holder.get('host')}). Nothing was computed or written: wait for it to "
                 "finish, or choose another --out."
             )
-    if command == "optimize" and out.exists() and _holds_working_folder(out):
-        raise OutputFolderError(
-            f"--out {out} is the current folder (or holds it), which jboom optimize would "
-            "replace as a whole. Nothing was computed or written: choose a folder inside it, "
-            "e.g. --out results/optimize."
-        )
+    if command == "optimize" and out.exists() and holds_working_folder(out):
+        raise OutputFolderError(working_folder_message(out, "jboom optimize"))
     if kind not in ("missing", "empty", command) and not overwrite:
         total = len(_entries(out))
         raise OutputFolderError(_refusal(out, command, kind, entries, total))

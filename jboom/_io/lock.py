@@ -1,6 +1,6 @@
 """A lock on an output folder: one `jboom sweep` at a time writes into it.
 
-The lock is an advisory `fcntl.flock` on the file `.jboom.lock` in the folder, which records
+The lock is an advisory `fcntl.flock` on the file `.jboom-lock` in the folder, which records
 its holder (`pid`, `host`, `command`, `started`). The kernel releases a `flock` when its
 holder dies, however it dies (SIGKILL included), so a lock left by a dead process is free:
 the next run takes it over and says whose it was. The holder removes the file when it
@@ -24,7 +24,7 @@ from .leftovers import host_name, owner_alive
 __all__ = ["LOCK_NAME", "FolderInUseError", "FolderLock", "lock_holder"]
 
 #: the lock file's name inside the locked folder
-LOCK_NAME = ".jboom.lock"
+LOCK_NAME = ".jboom-lock"
 
 
 class FolderInUseError(OutputFolderError):
@@ -74,7 +74,7 @@ def _flock(fd: int, folder: Path, flags: int) -> bool:
 
 def lock_holder(folder: Path) -> dict | None:
     """The record of the running process that holds `folder`'s lock, or `None` if the lock
-    is free (or the folder has none). Takes nothing: a shared lock is tried and released."""
+    is free (or the folder has none). Takes nothing: it asks for a shared lock and releases it."""
     path = Path(folder) / LOCK_NAME
     try:
         fd = os.open(path, os.O_RDONLY)

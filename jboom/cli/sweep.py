@@ -50,7 +50,7 @@ def sweep(config_file, out, overwrite, as_json, no_progress, **options):
       and computed again;
     - another sweep, a jboom optimize result, or anyone's other files: refused, nothing is
       computed or written; --overwrite removes what it holds and starts afresh;
-    - in use by a running sweep (its lock, .jboom.lock): refused, --overwrite or not; a lock
+    - in use by a running sweep (its lock, .jboom-lock): refused, --overwrite or not; a lock
       left by a dead process is taken over.
     Temporary files left by a killed run are removed at the next run.
     """

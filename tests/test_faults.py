@@ -306,6 +306,12 @@ def _field_missing(path):
     path.write_bytes(chunk_bytes(np.array([1]), fields, _config().hash))
 
 
+def _other_dtype(path):  # complete and this sweep's, but of another layout
+    fields = _fields(path)
+    fields["criterion"] = fields["criterion"].astype(np.float32)
+    path.write_bytes(chunk_bytes(np.array([1]), fields, _config().hash))
+
+
 @pytest.mark.parametrize(
     "damage,reason",
     [
@@ -316,6 +322,7 @@ def _field_missing(path):
         (_foreign, "written for another sweep"),
         (_old_format, "no checksum"),
         (_field_missing, "missing ['criterion']"),
+        (_other_dtype, "shapes or dtypes differ"),
     ],
     ids=[
         "truncated",
@@ -325,6 +332,7 @@ def _field_missing(path):
         "foreign",
         "old-format",
         "field-missing",
+        "dtype",
     ],
 )
 def test_a_damaged_chunk_is_named_set_aside_and_computed_again(

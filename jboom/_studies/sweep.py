@@ -398,7 +398,7 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
     first_chunk_seconds = None
     computed = []
     with bar:
-        for _ in range(2):  # a second pass recomputes chunks unlike this run's (`_gather`)
+        for _ in range(3):  # later passes recompute the chunks unlike the others (`_gather`)
             for j, index in enumerate(chunks):
                 path = _chunk_path(out, j)
                 if path.exists():
@@ -421,7 +421,7 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
                     first_chunk_seconds = time.perf_counter() - t0
                 computed.append(j)
                 bar.update(index.size)
-            fields, unlike = _gather(out, chunks, config, computed[0] if computed else 0)
+            fields, unlike = _gather(out, chunks, config, computed[0] if computed else None)
             if not unlike:
                 break
             for j in unlike:
@@ -449,14 +449,15 @@ def _take_points(tree, index):
     return jax.tree.map(lambda x: x[index] if eqx.is_array(x) else x, tree)
 
 
-def _signature(data: dict[str, np.ndarray]) -> dict:
-    return {name: (value.dtype.str, value.shape[1:]) for name, value in data.items()}
+def _signature(data: dict[str, np.ndarray]) -> tuple:
+    return tuple(sorted((name, value.dtype.str, value.shape[1:]) for name, value in data.items()))
 
 
-def _gather(out: Path, chunks, config, reference: int):
+def _gather(out: Path, chunks, config, reference: int | None):
     """Every point's fields, assembled from the chunk files (verified: `load_chunk`; each
     point exactly once), and the chunks whose fields' dtypes or trailing shapes differ from
-    those of chunk `reference` (none: the fields are complete)."""
+    those of chunk `reference` (of most chunks if `None`); with any such chunk, the fields
+    are `None`."""
     names = _field_names()
     loaded = {}
     for j, index in enumerate(chunks):
@@ -467,7 +468,11 @@ def _gather(out: Path, chunks, config, reference: int):
                 f"chunk file {_chunk_path(out, j)} changed during the run ({error}); rerun the "
                 "same command to compute it again."
             ) from None
-    expected = _signature(loaded[reference])
+    signatures = [_signature(data) for data in loaded.values()]
+    if reference is None:
+        expected = max(set(signatures), key=signatures.count)
+    else:
+        expected = _signature(loaded[reference])
     unlike = [j for j, data in loaded.items() if _signature(data) != expected]
     if unlike:
         return None, unlike

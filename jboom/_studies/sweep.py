@@ -6,9 +6,16 @@ Output folder layout:
 - `sweep.json`: the configuration and its hash (written first; a folder whose `sweep.json`
   holds another hash is refused, and nothing in it is touched);
 - `chunks/chunk-NNNNN.npz`: one file per finished chunk (written to a temporary file, synced,
-  then renamed: a chunk file is complete or absent), holding its point indices;
+  then renamed: a chunk file is complete or absent), holding its point indices, the
+  configuration hash and a checksum (`jboom._io.chunks`); at a resume, a file that fails its
+  checks is moved to `chunks/damaged/` and its chunk computed again;
 - `sweep.nc` (the labelled dataset, `jboom._io.dataset`), `summary.json` and `provenance.json`,
-  written when every chunk is done.
+  written when every chunk is done;
+- `.jboom-lock`: the lock the run holds on the folder (`jboom._io.lock`).
+
+Which folders a sweep takes (missing, empty, a sweep's; others with `overwrite`) is
+`jboom._io.folders`'s rule; the temporary files of a killed run are removed at the next
+(`jboom._io.leftovers`).
 
 Points are sorted by the number of frame steps they need before being cut into chunks (most
 expensive first, so that the progress bar's ETA errs on the long side), so that the lanes of one
@@ -241,9 +248,10 @@ def _say(text: str) -> None:
 
 
 def prepare_folder(out: Path, config: SweepConfig, overwrite: bool = False) -> bool:
-    """Check `out` for `config` before anything is written. Returns whether `out` already
-    holds this sweep (a resume). Raises `ParameterError` if it holds another sweep or other
-    files; with `overwrite`, removes them instead (a fresh start)."""
+    """Check `out` for `config` before anything is written (the caller holds its lock).
+    Returns whether `out` already holds this sweep (a resume). Raises `ParameterError` if it
+    holds another sweep (naming the keys that differ) or other files; with `overwrite`,
+    removes what it holds instead (a fresh start)."""
     out = Path(out)
     record = out / "sweep.json"
     if out.exists() and not out.is_dir():

@@ -1,11 +1,13 @@
-"""A sweep's results as one labelled `xarray.Dataset`, written to NetCDF-4 (h5netcdf).
+"""A sweep's results as one labelled `xarray.Dataset`, written to NetCDF-4 (h5netcdf),
+following the CF conventions (CF-1.10) so that any NetCDF client reads it.
 
 Dimensions are the swept parameters (coordinates: their values, in the user's units, with a
 `spacing` attribute), plus `control` (spline control points) and `time_fraction` (t/T, when
 trajectories are saved). Variables: the criterion and the frame's measures (angles in
-degrees), the optimizer's status and the flags. Attributes: the configuration (JSON), its hash,
-the provenance (JSON) and the jboom version.
-"""
+degrees; NaN where a point's status makes a value meaningless), each point's `status`, the
+optimizer's status and the flags (flag variables). Attributes: `Conventions`, the
+configuration and the provenance (as JSON and as one attribute per value), the configuration's
+hash and the jboom version."""
 
 from __future__ import annotations
 
@@ -14,11 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["VARIABLES", "build_dataset", "load_sweep", "write_netcdf"]
+__all__ = ["FLAGS", "VARIABLES", "build_dataset", "load_sweep", "write_netcdf"]
 
 _DEG = float(np.rad2deg(1.0))
 
-#: field of `PointResult` -> (variable name, scale to the stored unit, unit, description)
+#: field of `PointResult` -> (variable name, scale to the stored unit, unit, long name); no
+#: unit for a dimensionless count
 VARIABLES = {
     "criterion": ("criterion", 1.0, "N m", "optimal criterion (attribute criterion_name)"),
     "peak_torque": ("peak_torque", 1.0, "N m", "max |M| of the optimum"),
@@ -40,17 +43,81 @@ VARIABLES = {
     ),
     "psi_min": ("psi_min", _DEG, "deg", "min relative angle psi = alpha - phi"),
     "psi_max": ("psi_max", _DEG, "deg", "max relative angle psi"),
-    "status": ("status", None, "", "optimizer status (0 converged, 1 max iterations, ...)"),
-    "iterations": ("iterations", None, "", "optimizer iterations"),
-    "decrement": ("decrement", None, "", "final Newton decrement"),
-    "frame_steps": ("frame_steps", None, "", "equal Dopri8 steps of the frame simulation"),
-    "frame_ok": ("frame_ok", None, "", "frame simulation succeeded with finite values"),
-    "geometry_ok": ("geometry_ok", None, "", "eq. (3) regular along the motion"),
+    "iterations": ("iterations", None, None, "optimizer iterations"),
+    "decrement": ("decrement", None, None, "final Newton decrement"),
+    "frame_steps": ("frame_steps", None, None, "equal Dopri8 steps of the frame simulation"),
+}
+
+#: boolean field of `PointResult` -> (variable name, long name, meaning of 0, meaning of 1)
+FLAGS = {
+    "frame_ok": ("frame_ok", "frame simulation succeeded with finite values", "failed", "ok"),
+    "geometry_ok": ("geometry_ok", "eq. (3) regular along the motion", "singular", "regular"),
 }
 
 
-def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict):
-    """The `xarray.Dataset` of a finished sweep from its per-point `fields` (flat, C order)."""
+def _units(unit: str | None) -> dict:
+    """The `units` attribute of a quantity in `unit` (UDUNITS spelling: `degree` for `deg`);
+    none for a dimensionless one."""
+    return {"units": unit.replace("deg", "degree")} if unit else {}
+
+
+def _flag(dims, values, long_name: str, meanings) -> tuple:
+    """A CF flag variable: `int8` codes `0..len(meanings)-1` with `flag_values` and
+    `flag_meanings` (blank-separated words)."""
+    attrs = {
+        "long_name": long_name,
+        "flag_values": np.arange(len(meanings), dtype=np.int8),
+        "flag_meanings": " ".join(meanings),
+    }
+    return dims, np.asarray(values).astype(np.int8), attrs
+
+
+def _attribute(value):
+    """`value` as a NetCDF attribute: numbers and text as they are, `None` as `"none"`,
+    booleans as `"true"`/`"false"`, mappings as `"key=value, ..."`, lists as `"a, b, ..."`."""
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_attribute(v)}" for k, v in value.items()) or "none"
+    if isinstance(value, list | tuple):
+        return ", ".join(str(_attribute(v)) for v in value)
+    return value
+
+
+def _readable_attributes(config: dict, provenance: dict) -> dict:
+    """The configuration and the provenance as one attribute per value
+    (`config_<key>`, `config_axis_<name>`, `provenance_<key>`, `provenance_<package>_version`)."""
+    attrs = {}
+    for axis in config["axes"]:
+        values = ", ".join(f"{v:g}" for v in axis["values"])
+        attrs[f"config_axis_{axis['name']}"] = f"{axis['spacing']}: {values}"
+    for key, value in config["fixed"].items():
+        attrs[f"config_{key}"] = _attribute(value)
+    for key, value in config.items():
+        if key not in ("axes", "fixed"):
+            attrs[f"config_{key}"] = _attribute(value)
+    for key, value in provenance.items():
+        if key == "packages":
+            for name, version in value.items():
+                attrs[f"provenance_{name}_version"] = _attribute(version)
+        elif key == "command":
+            attrs["provenance_command"] = " ".join(value)
+        else:
+            attrs[f"provenance_{key}"] = _attribute(value)
+    return attrs
+
+
+def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenance: dict):
+    """The `xarray.Dataset` of a finished sweep from its per-point `fields` (flat, C order;
+    NaN where a value is not meaningful) and per-point `status` codes, whose meanings are the
+    members of the `enum.IntEnum` `kinds` (e.g. `PointStatus`, each with a `meaning`).
+
+    CF conventions (CF-1.10): `long_name` on every variable and coordinate, `units` only on
+    dimensional ones, flags and statuses as `int8` flag variables with `flag_values` and
+    `flag_meanings`, the configuration and provenance both as JSON and as one attribute per
+    value."""
     import xarray as xr
 
     from .._optim.minimize import Status
@@ -58,46 +125,78 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
 
     dims = [a.name for a in config.axes]
     shape = config.shape
-    coords = {
-        a.name: (a.name, a.values, {"units": OPTIONS[a.name].unit, "spacing": a.spacing})
-        for a in config.axes
-    }
+    coords = {}
+    for a in config.axes:
+        option = OPTIONS[a.name]
+        attrs = {"long_name": option.help, "spacing": a.spacing, **_units(option.unit)}
+        coords[a.name] = (a.name, a.values, attrs)
     data = {}
     for field, (name, scale, unit, description) in VARIABLES.items():
         value = fields[field].reshape(shape)
         if scale is not None:
             value = value * scale
-        data[name] = (dims, value, {"units": unit, "long_name": description})
-    data["converged"] = (
+        attrs = {"long_name": description, **_units(unit)}
+        data[name] = (dims, value, attrs)
+    members = sorted(kinds)
+    data["status"] = _flag(
+        dims, np.asarray(status).reshape(shape), "point status", [k.name.lower() for k in members]
+    )
+    data["status"][2]["comment"] = "; ".join(
+        f"{int(k)} {k.name.lower()}: {k.meaning}" for k in members
+    )
+    data["optimizer_status"] = _flag(
+        dims,
+        fields["status"].reshape(shape),
+        "optimizer status (jboom.Status)",
+        [s.name.lower() for s in sorted(Status)],
+    )
+    data["converged"] = _flag(
         dims,
         (fields["status"] == Status.CONVERGED).reshape(shape),
-        {"long_name": "optimizer converged"},
+        "optimizer converged",
+        ["false", "true"],
+    )
+    for field, (name, long_name, off, on) in FLAGS.items():
+        data[name] = _flag(dims, fields[field].reshape(shape), long_name, [off, on])
+    n_control = fields["coefficients"].shape[-1]
+    coords["control"] = (
+        "control",
+        np.arange(n_control, dtype=np.int32),
+        {"long_name": "index of the B-spline control point"},
     )
     data["control_points"] = (
         [*dims, "control"],
         fields["coefficients"].reshape(*shape, -1) * _DEG,
-        {"units": "deg", "long_name": "optimal B-spline control points of alpha(t/T)"},
+        {"long_name": "optimal B-spline control points of alpha(t/T)", **_units("deg")},
     )
     n_save = config.problem.n_save
     if n_save > 0:
         fraction = np.linspace(0.0, 1.0, n_save)
-        coords["time_fraction"] = ("time_fraction", fraction, {"long_name": "t / T"})
-        for name, scale, unit in (
-            ("alpha", _DEG, "deg"),
-            ("phi", _DEG, "deg"),
-            ("torque", 1, "N m"),
+        coords["time_fraction"] = (
+            "time_fraction",
+            fraction,
+            {"long_name": "time as a fraction t / T of the motion's duration"},
+        )
+        for name, scale, unit, long_name in (
+            ("alpha", _DEG, "deg", "boom angle alpha"),
+            ("phi", _DEG, "deg", "frame angle phi"),
+            ("torque", 1, "N m", "drive torque M (eq. 4)"),
         ):
             data[name] = (
                 [*dims, "time_fraction"],
                 fields[name].reshape(*shape, -1) * scale,
-                {"units": unit},
+                {"long_name": long_name, **_units(unit)},
             )
     from importlib.metadata import version
 
+    record = config.to_dict()
     attrs = {
+        "Conventions": "CF-1.10",
         "title": "jboom sweep",
+        "source": f"jboom {version('jboom')}",
+        "history": f"{provenance.get('created_utc', '')}: {' '.join(provenance.get('command', []))}",
         "jboom_version": version("jboom"),
-        "config": json.dumps(config.to_dict()),
+        "config": json.dumps(record),
         "config_hash": config.hash,
         "provenance": json.dumps(provenance),
         "criterion_name": config.criterion_name,
@@ -107,8 +206,12 @@ def build_dataset(config, fields: dict[str, np.ndarray], steps, provenance: dict
             f"Dopri8, equal steps per lane: max({config.runner['min_steps']}, "
             f"ceil({config.runner['steps_per_period']} * w T / 2 pi)), w = sqrt(c l2^2 / J2)"
         ),
+        **_readable_attributes(record, provenance),
     }
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    dataset = xr.Dataset(data, coords=coords, attrs=attrs)
+    for name in dataset.coords:
+        dataset[name].encoding["_FillValue"] = None  # coordinates have no missing values
+    return dataset
 
 
 def write_netcdf(dataset, path: Path) -> None:

@@ -32,6 +32,7 @@ from .._io.files import json_bytes, write_atomic
 from .._problems.problem import Problem
 from .._problems.schema import OPTIONS, check_keys, options_for
 from .grid import Axis, check_positive, chunk_slices, parse_values, product_points
+from .status import PointStatus, failure_counts, mask_failed, point_status
 
 __all__ = ["SweepConfig", "run_sweep", "sweep_config_from_mapping"]
 
@@ -361,10 +362,12 @@ def run_sweep(
             bar.update(index.size)
     seconds = time.perf_counter() - start
     fields = _gather(out, chunks, config.n_points)
+    codes = point_status(fields["status"], fields["frame_ok"], fields["geometry_ok"])
+    fields = mask_failed(fields, codes, tuple(config.problem.weights))
     record = provenance(argv)
-    dataset = build_dataset(config, fields, steps, record)
+    dataset = build_dataset(config, fields, codes, PointStatus, record)
     write_netcdf(dataset, out / "sweep.nc")
-    summary = summarise(config, fields, seconds, computed, len(chunks), first_chunk_seconds)
+    summary = summarise(config, fields, codes, seconds, computed, len(chunks), first_chunk_seconds)
     summary.update(output_dir=str(out), resumed=resumed)
     write_atomic(out / "provenance.json", json_bytes(record))
     write_atomic(out / "summary.json", json_bytes(summary))
@@ -393,26 +396,28 @@ def _gather(out: Path, chunks, n_points: int) -> dict[str, np.ndarray]:
     return fields
 
 
-def summarise(config, fields, seconds, computed, n_chunks, first_chunk_seconds) -> dict:
+def summarise(config, fields, codes, seconds, computed, n_chunks, first_chunk_seconds) -> dict:
+    """The sweep's summary (`summary.json`, `jboom sweep --json`): the number of points, of
+    `ok` points and of `failed` ones with their count per status (`failures`, the names of
+    `PointStatus`), and the criterion's range over the `ok` points (`None` if there is
+    none)."""
     from .._optim.minimize import Status
 
-    converged = fields["status"] == Status.CONVERGED
-    ok = converged & fields["frame_ok"] & fields["geometry_ok"]
-    criterion = fields["criterion"]
+    ok = codes == PointStatus.OK
+    criterion = fields["criterion"][ok]
     return {
         "points": config.n_points,
-        "converged": int(np.sum(converged)),
-        "not_converged": int(np.sum(~converged)),
-        "frame_failed": int(np.sum(~fields["frame_ok"])),
-        "geometry_singular": int(np.sum(~fields["geometry_ok"])),
-        "all_ok": int(np.sum(ok)),
+        "ok": int(np.sum(ok)),
+        "failed": int(np.sum(~ok)),
+        "failures": failure_counts(codes),
+        "converged": int(np.sum(fields["status"] == Status.CONVERGED)),
         "seconds": seconds,
         "first_chunk_seconds": first_chunk_seconds,
         "chunks": n_chunks,
         "chunks_computed": computed,
         "swept": {a.name: [float(a.values[0]), float(a.values[-1]), len(a)] for a in config.axes},
-        "criterion_min": float(np.min(criterion)),
-        "criterion_max": float(np.max(criterion)),
+        "criterion_min": float(np.min(criterion)) if criterion.size else None,
+        "criterion_max": float(np.max(criterion)) if criterion.size else None,
         "max_frame_steps": int(np.max(fields["frame_steps"])),
         "config_hash": config.hash,
     }

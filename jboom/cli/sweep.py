@@ -10,12 +10,21 @@ swept parameters.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import click
 
 from .._errors import JboomError
 from ._common import command_values, configure_jax, fail, schema_options
+
+#: the exit status of `jboom sweep --strict` when a point failed
+STRICT_EXIT = 3
+
+
+def failure_text(summary: dict) -> str:
+    """The failed points of a sweep's summary in words, e.g. `"1 singular_geometry"`."""
+    return ", ".join(f"{n} {name}" for name, n in summary["failures"].items())
 
 
 @click.command()
@@ -37,8 +46,18 @@ from ._common import command_values, configure_jax, fail, schema_options
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
-def sweep(config_file, out, as_json, no_progress, **options):
+@click.option(
+    "--strict",
+    is_flag=True,
+    help=f"Exit with status {STRICT_EXIT} if any point failed (its status is not ok); the "
+    "results are written either way.",
+)
+def sweep(config_file, out, as_json, no_progress, strict, **options):
     """Optimize and simulate every point of a parameter grid (batched, chunked, resumable).
+
+    Each point gets a status (ok, max_iterations, stalled, diverged, singular_geometry,
+    frame_failed); the summary counts the failed points by status, and their values that are
+    not meaningful are NaN in the dataset.
 
     Example: jboom sweep --stiffness 1e5:1e7:64:log --duration 1,3 --out results/stiffness
     """
@@ -51,15 +70,25 @@ def sweep(config_file, out, as_json, no_progress, **options):
         summary = run_sweep(config, out, progress=not no_progress)
     except (JboomError, OSError) as error:
         fail(error)
+    failed = failure_text(summary)
     if as_json:
         click.echo(json.dumps(summary))
     else:
         click.echo(
-            f"{summary['points']} points, {summary['converged']} converged, "
-            f"{summary['all_ok']} with a regular frame and geometry, in "
-            f"{summary['seconds']:.1f} s ({summary['chunks_computed']} of "
-            f"{summary['chunks']} chunks computed now). Results in {out}/sweep.nc"
+            f"{summary['points']} points: {summary['ok']} ok, {summary['failed']} failed"
+            f"{f' ({failed})' if failed else ''}; in {summary['seconds']:.1f} s "
+            f"({summary['chunks_computed']} of {summary['chunks']} chunks computed now). "
+            f"Results in {out}/sweep.nc"
         )
+    if failed:
+        click.echo(
+            f"Warning: {summary['failed']} of {summary['points']} points failed ({failed}); "
+            "their values that are not meaningful are NaN, and the dataset's status variable "
+            "says which points (docs/sweeps.md).",
+            err=True,
+        )
+        if strict:
+            sys.exit(STRICT_EXIT)
 
 
 #: variables `jboom plot` draws, in panel order

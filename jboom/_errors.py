@@ -1,6 +1,13 @@
 """Exceptions raised by jboom. Each message names the offending value and how to fix it."""
 
-__all__ = ["JboomError", "ParameterError", "GeometryError", "SimulationError", "OptimizationError"]
+__all__ = [
+    "GeometryError",
+    "JboomError",
+    "OptimizationError",
+    "ParameterError",
+    "SimulationError",
+    "format_value",
+]
 
 
 class JboomError(Exception):
@@ -21,3 +28,30 @@ class SimulationError(JboomError, RuntimeError):
 
 class OptimizationError(JboomError, RuntimeError):
     """The optimizer diverged (non-finite criterion) or failed to produce a usable motion."""
+
+
+def format_value(value, unit: str = "", digits: int = 6) -> str:
+    """`value` as an error message shows it: a number plain and rounded to `digits`
+    significant digits (`60`, `-300`, `1.5e-07`, never `np.float64(59.99999999999999)` or
+    `array(-300.)`), an array as a short list of such numbers, followed by `unit` if given;
+    text and other objects as their `repr`."""
+    import numpy as np
+
+    if isinstance(value, str):
+        text = repr(value)
+    elif isinstance(value, bool | np.bool_):
+        text = str(bool(value))
+    else:
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            text = repr(value)
+        else:
+            numbers = [f"{x:.{digits}g}" for x in array.ravel()]
+            if array.ndim == 0:
+                text = numbers[0]
+            else:
+                if len(numbers) > 6:
+                    numbers = [*numbers[:3], "...", *numbers[-2:]]
+                text = "[" + ", ".join(numbers) + "]"
+    return f"{text} {unit}" if unit else text

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from ._errors import ParameterError
+from ._errors import ParameterError, format_value
 
 __all__ = ["concrete_or_none", "require"]
 
@@ -26,9 +26,17 @@ def require(name: str, value, *, positive=False, non_negative=False, fix: str = 
     if v is None:
         return
     hint = f" {fix}" if fix else ""
-    if not np.all(np.isfinite(v)):
-        raise ParameterError(f"{name} must be finite, got {v!r}.{hint}")
-    if positive and not np.all(v > 0):
-        raise ParameterError(f"{name} must be positive, got {v!r}.{hint}")
-    if non_negative and not np.all(v >= 0):
-        raise ParameterError(f"{name} must be non-negative, got {v!r}.{hint}")
+    for bad, what in (
+        (~np.isfinite(v), "finite"),
+        (~(v > 0) if positive else None, "positive"),
+        (~(v >= 0) if non_negative else None, "non-negative"),
+    ):
+        if bad is not None and np.any(bad):
+            raise ParameterError(f"{name} must be {what}, got {_offending(v, bad)}.{hint}")
+
+
+def _offending(v: np.ndarray, bad: np.ndarray) -> str:
+    """The values of `v` where `bad` holds (a scalar: itself), as a message shows them."""
+    if v.ndim == 0:
+        return format_value(v)
+    return f"{format_value(v[bad])} (of {v.size} values)"

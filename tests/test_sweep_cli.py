@@ -64,6 +64,29 @@ def test_plot_draws_curves(sweep_1d):
     assert bad.exit_code != 0 and "no variable(s) ['nope']" in bad.output
 
 
+def test_a_singular_point_is_reported_failed_with_nan_rod_force(tmp_path):
+    """alpha_end = -30 deg drives psi through 0 (eq. 3 singular): that point is failed, its rod
+    force NaN, the summary says so, --strict exits 3 after writing the results, and the
+    regular point equals its single solve."""
+    out = tmp_path / "singular"
+    args = ["--stiffness", "8e5", "--alpha-end=-30,85", "--out", str(out)]
+    result = _sweep(*args, "--json")
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert (summary["ok"], summary["failed"]) == (1, 1)
+    assert summary["failures"] == {"singular_geometry": 1}
+    assert "1 of 2 points failed (1 singular_geometry)" in result.stderr
+    ds = load_sweep(out)
+    assert ds["status"].values.tolist() == [4, 0] and ds["geometry_ok"].values.tolist() == [0, 1]
+    assert ds["psi_min"].values[0] < 0  # where the geometry fails stays visible
+    assert np.isnan(ds["peak_rod_force"].values[0]) and np.isfinite(ds["peak_rod_force"][1])
+    single = jboom.optimize_motion(space=jboom.SplineSpace(n_control=12))
+    assert float(ds["criterion"][1]) == pytest.approx(float(single.criterion), rel=1e-9)
+    strict = _sweep(*args, "--strict")
+    assert strict.exit_code == 3
+    assert "2 points: 1 ok, 1 failed (1 singular_geometry)" in strict.stdout
+
+
 def test_resume_of_a_finished_sweep_computes_nothing(sweep_1d):
     summary, out = sweep_1d
     again = _sweep("--stiffness", "2e5:8e5:3:log", "--json", "--out", str(out))

@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import OptimizationError, ParameterError
+from .._errors import OptimizationError, ParameterError, format_value
 from .._model.dynamics import (
     boom_torque,
     frame_natural_frequency,
@@ -96,7 +96,7 @@ def _bound(name, value, unit):
     v = concrete_or_none(value)
     if v is not None and not (np.all(np.isfinite(v)) and np.all(v > 0)):
         raise ParameterError(
-            f"{name} must be a positive, finite bound in {unit} (or None for no bound), got {v!r}."
+            f"{name} must be a positive, finite bound in {unit} (or None for no bound), got {format_value(v)}."
         )
     return value
 

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import ParameterError, format_value
 from .._model.dynamics import (
     boom_torque,
     residual_amplitude,
@@ -98,7 +98,7 @@ def _nonnegative_array(name, value, hint=""):
     value = jnp.asarray(value, dtype=float)
     v = concrete_or_none(value)
     if v is not None and not (np.all(np.isfinite(v)) and np.all(v >= 0)):
-        raise ParameterError(f"{name} must be finite and >= 0, got {v!r}.{hint}")
+        raise ParameterError(f"{name} must be finite and >= 0, got {format_value(v)}.{hint}")
     return value
 
 

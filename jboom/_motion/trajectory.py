@@ -43,7 +43,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import ParameterError, format_value
 from .._validation import concrete_or_none, require
 from . import bspline as _bspline
 
@@ -75,7 +75,7 @@ class Manoeuvre(eqx.Module):
         a0, a1 = concrete_or_none(self.alpha_start), concrete_or_none(self.alpha_end)
         if a0 is not None and a1 is not None and np.any(a0 == a1):
             raise ParameterError(
-                f"alpha_start and alpha_end are equal ({np.rad2deg(a0)!r} deg): there is no "
+                f"alpha_start and alpha_end are equal ({format_value(np.rad2deg(a0), 'deg')}): there is no "
                 "motion to optimize. Give different start and end angles."
             )
 

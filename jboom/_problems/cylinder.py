@@ -50,7 +50,7 @@ import numpy as np
 
 from .._criteria.constraints import MotionConstraints
 from .._criteria.criteria import mean_square_torque
-from .._errors import ParameterError, SimulationError
+from .._errors import ParameterError, SimulationError, format_value
 from .._model.dynamics import (
     check_geometry,
     frame_natural_frequency,
@@ -129,7 +129,9 @@ def evaluate_cylinder_motion(
         raise ParameterError(f"psi must be a jboom.BoomMotion, got {type(psi).__name__}.")
     duration = concrete_or_none(psi.duration)
     if duration is not None and not (np.isfinite(duration) and duration > 0):
-        raise ParameterError(f"duration T={float(duration)!r} s must be positive and finite.")
+        raise ParameterError(
+            f"duration T = {format_value(duration, 's')} must be positive and finite."
+        )
     _check_held_stability(params)
     target = jnp.nan if alpha_end is None else jnp.asarray(alpha_end, dtype=float)
     sim = simulate_cylinder(params, psi, alpha_end=target, n_save=n_save, settings=settings)

@@ -28,10 +28,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .._errors import ParameterError
+from .._errors import ParameterError, format_value
 
 __all__ = [
     "COMMANDS",
+    "CONFIG_FORMATS",
     "CONSTRAINT_METHODS",
     "END_CONDITIONS",
     "FRAME_SOLVERS",
@@ -185,18 +186,18 @@ class Option:
         if self.kind is int:
             if isinstance(value, bool) or not isinstance(value, int) or value < self.low:
                 raise ParameterError(
-                    f"{self.name} must be an integer >= {self.low:g}, got {value!r}."
+                    f"{self.name} must be an integer >= {self.low:g}, got {format_value(value)}."
                 )
             return value
         unit = f" in {self.unit}" if self.unit else ""
         if isinstance(value, bool) or not isinstance(value, int | float):
             valid = "" if self.low is None else f" ({self.range_text()})"
             raise ParameterError(
-                f"{self.name} must be a number{unit}{valid}, got {value!r} "
+                f"{self.name} must be a number{unit}{valid}, got {format_value(value)} "
                 f"({type(value).__name__})."
             )
         if not math.isfinite(value):
-            raise ParameterError(f"{self.name} must be finite, got {value!r}.")
+            raise ParameterError(f"{self.name} must be finite, got {format_value(value)}.")
         if self.low is not None and not (value > self.low if self.low_open else value >= self.low):
             if self.low == 0:
                 what = f"a {'positive' if self.low_open else 'non-negative'} {self.noun}"
@@ -204,7 +205,8 @@ class Option:
                 what = f"a {self.noun} {self.range_text()}"
             fix = f"; leave it out for {self.none}" if self.optional and self.none else ""
             raise ParameterError(
-                f"{self.name} must be {what}{unit} ({self.range_text()}), got {value!r}{fix}."
+                f"{self.name} must be {what}{unit} ({self.range_text()}), got "
+                f"{format_value(value, self.unit)}{fix}."
             )
         return float(value)
 
@@ -232,13 +234,25 @@ def _check_weights(name: str, value) -> dict:
                 f"{list(TERM_NAMES)}.{hint}"
             )
         if isinstance(weight, bool) or not isinstance(weight, int | float):
-            raise ParameterError(f"the weight of {term!r} must be a number, got {weight!r}.")
+            raise ParameterError(
+                f"the weight of {term!r} must be a number, got {format_value(weight)}."
+            )
         if not (math.isfinite(weight) and weight >= 0):
             raise ParameterError(
-                f"the weight of {term!r} must be a finite number >= 0, got {weight!r}."
+                f"the weight of {term!r} must be a finite number >= 0, got {format_value(weight)}."
             )
         weights[term] = float(weight)
+    if not any(w > 0 for w in {"torque": 1.0, **weights}.values()):
+        raise ParameterError(
+            f"every weight of the criterion is 0 ({_weights_text(weights)}): there is nothing "
+            "to minimize. Give at least one term a positive weight, e.g. --weight torque=1 "
+            "(key weights; torque weighs 1 unless given)."
+        )
     return weights
+
+
+def _weights_text(weights: Mapping) -> str:
+    return ", ".join(f"{term}={weight:g}" for term, weight in weights.items())
 
 
 def _model(name, help, unit, low=0.0, low_open=True, **more):
@@ -603,20 +617,46 @@ def merge_values(file_values: Mapping, command_line: Mapping) -> dict:
     return merged
 
 
+#: The formats of a configuration file, by extension.
+CONFIG_FORMATS = {".toml": "TOML", ".json": "JSON"}
+
+
+def _unique_keys(pairs) -> dict:
+    """A JSON object's pairs as a mapping; a key given twice is an error naming it."""
+    mapping = {}
+    for key, value in pairs:
+        if key in mapping:
+            raise ParameterError(f"key {key!r} is given twice; give it once.")
+        mapping[key] = value
+    return mapping
+
+
 def load_config_file(path: str | Path) -> dict:
-    """Read a JSON or TOML configuration file into a mapping (checked by its consumer)."""
+    """Read a configuration file into a mapping (checked by its consumer): UTF-8 text, TOML
+    or JSON by its extension (`CONFIG_FORMATS`); a key given twice is an error."""
     path = Path(path)
+    kind = CONFIG_FORMATS.get(path.suffix.lower())
+    if kind is None:
+        raise ParameterError(
+            f"configuration file {path}: unknown format {path.suffix or '(no extension)'}; "
+            f"use one of {', '.join(CONFIG_FORMATS)} ({', '.join(CONFIG_FORMATS.values())})."
+        )
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as error:
         raise ParameterError(f"cannot read configuration file {path}: {error}") from error
+    except UnicodeDecodeError as error:
+        raise ParameterError(
+            f"configuration file {path} is not UTF-8 text (byte {error.start} is "
+            f"0x{error.object[error.start]:02x}); save it as UTF-8."
+        ) from None
     try:
-        if path.suffix.lower() == ".toml":
+        if kind == "TOML":
             data = tomllib.loads(text)
         else:
-            data = json.loads(text)
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as error:
-        raise ParameterError(f"malformed configuration file {path}: {error}") from error
+            data = json.loads(text, object_pairs_hook=_unique_keys)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError, ParameterError) as error:
+        raise ParameterError(f"malformed {kind} configuration file {path}: {error}") from None
     if not isinstance(data, dict):
         raise ParameterError(f"configuration file {path} must hold a mapping of keys to values.")
     return data

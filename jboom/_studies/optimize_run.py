@@ -11,13 +11,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._criteria.constraints import check_feasible
-from .._errors import OptimizationError, ParameterError
+from .._errors import OptimizationError, ParameterError, SimulationError
 from .._model.dynamics import check_geometry
 from .._motion.trajectory import BoomMotion
 from .._optim.minimize import Status
 from .._problems.boom import OptimizationResult, optimize_motion
 from .._problems.problem import Problem
-from .._simulation.frame import Simulation, SimulationSettings, check_simulation, simulate
+from .._simulation.frame import (
+    Simulation,
+    SimulationSettings,
+    check_simulation,
+    fixed_steps_for,
+    simulate,
+)
 from .._simulation.measures import Measures, measure, save_points_for
 
 __all__ = ["OptimizeRun", "optimize"]
@@ -55,6 +61,33 @@ def _criterion_name(config: Problem) -> str:
     if config.weights.get("torque", 1.0) != 1.0:
         return "weighted"
     return "torque_rate" if config.rate_weight > 0 else "rms_torque"
+
+
+#: Adaptive Dopri8 steps per period of the frame that the step limit of a run's simulation
+#: allows: the default tolerances take fewer than half as many.
+STEP_LIMIT_PER_PERIOD = 40
+
+
+def step_limit(params, duration) -> int:
+    """The step limit of a run's simulation, sized from the problem: `STEP_LIMIT_PER_PERIOD`
+    steps per period of the frame over `duration` (`jboom.fixed_steps_for`), and at least
+    `SimulationSettings`' default, so that a stiff base simulates as in `jboom sweep`."""
+    periods = fixed_steps_for(params, duration, STEP_LIMIT_PER_PERIOD)
+    return max(SimulationSettings().max_steps, periods)
+
+
+def _check_run_simulation(simulation, settings, config: Problem) -> None:
+    """`check_simulation`, with advice that names the options of a run where the step limit
+    is reached (the limit itself is sized from the problem, `step_limit`)."""
+    if not bool(simulation.succeeded) and int(simulation.num_steps) >= settings.max_steps:
+        raise SimulationError(
+            f"the frame simulation of the optimum reached its step limit of "
+            f"{settings.max_steps} steps ({STEP_LIMIT_PER_PERIOD} per period of the frame over "
+            f"{config.duration:g} s): the frame's response is not resolved. Shorten the move "
+            "(--duration) or soften the base (--stiffness); a motion that drives psi towards "
+            "0 or 180 deg (eq. 3) can cause it too: try --monotone."
+        )
+    check_simulation(simulation, settings)
 
 
 def _refinement(params, duration, n_save: int) -> int:
@@ -124,7 +157,9 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
         check_feasible(params, manoeuvre, constraints)
     # diffrax's own Dopri8 (the same method as the default unrolled one, to round-off): one
     # simulation runs here, and its program compiles faster.
-    settings = SimulationSettings(solver="dopri8-diffrax")
+    settings = SimulationSettings(
+        solver="dopri8-diffrax", max_steps=step_limit(params, config.duration)
+    )
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         ahead = pool.submit(_compile_ahead, params, manoeuvre, space, config, settings)
         result = optimize_motion(
@@ -149,7 +184,7 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
     )
     # NumPy from here on (eager JAX would compile every small operation: seconds when cold).
     simulation, measures = jax.tree.map(np.asarray, (simulation, measures))
-    check_simulation(simulation, settings)
+    _check_run_simulation(simulation, settings, config)
     check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
     simulation = _every(simulation, factor)
     summary = _summary(

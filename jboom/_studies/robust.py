@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import ParameterError, format_value
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion
 from .._simulation.frame import FRAME_STARTS, SimulationSettings, fixed_steps_for, simulate
@@ -82,7 +82,8 @@ class RobustCriterion(eqx.Module):
             )
         if concrete is not None and not np.all(np.isfinite(concrete) & (concrete > 0)):
             raise ParameterError(
-                f"every stiffness of the sample must be finite and positive, got {concrete!r}."
+                "every stiffness of the sample must be finite and positive, got "
+                f"{format_value(concrete, 'N/m')}."
             )
         if aggregate not in AGGREGATES:
             raise ParameterError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}.")
@@ -98,7 +99,9 @@ class RobustCriterion(eqx.Module):
             )
         p = np.asarray(probability) if not isinstance(probability, jax.core.Tracer) else None
         if p is not None and not (np.all(np.isfinite(p) & (p >= 0)) and p.sum() > 0):
-            raise ParameterError(f"probability must be finite, >= 0 and not all 0, got {p!r}.")
+            raise ParameterError(
+                f"probability must be finite, >= 0 and not all 0, got {format_value(p)}."
+            )
         self.base = base
         self.stiffness = stiffness
         self.probability = probability / jnp.sum(probability)

@@ -67,17 +67,50 @@ def configure_jax(quick_compile: bool = False) -> None:
 
 
 def parse_weights(values) -> dict:
-    """`("deflection=1", "residual=10")` -> `{"deflection": 1.0, "residual": 10.0}`."""
-    weights = {}
+    """`("deflection=1", "residual=10")` -> `{"deflection": 1.0, "residual": 10.0}`; a term
+    given twice is an error naming it."""
+    weights, given = {}, {}
     for item in values:
         name, sep, number = item.partition("=")
+        name = name.strip()
         try:
-            weights[name.strip()] = float(number)
+            weight = float(number)
         except ValueError:
             sep = ""
         if not sep:
             raise click.BadParameter(f"expected TERM=WEIGHT (e.g. residual=10), got {item!r}.")
+        if name in weights:
+            raise click.BadParameter(
+                f"the weight of {name!r} is given twice ({given[name]} and {item}); give it once."
+            )
+        weights[name], given[name] = weight, item
     return weights
+
+
+class Command(click.Command):
+    """A click command that refuses an option given twice (click would keep the last value
+    silently); repeatable options (`--weight`) check their own repeats."""
+
+    def parse_args(self, ctx, args):
+        seen = {}
+        for i, arg in enumerate(args):
+            if arg == "--":
+                break
+            flag = arg.split("=", 1)[0]
+            for param in self.params:
+                if not isinstance(param, click.Option) or param.multiple:
+                    continue
+                if flag in (*param.opts, *param.secondary_opts):
+                    takes_value = not param.is_flag and "=" not in arg and i + 1 < len(args)
+                    given = f"{arg} {args[i + 1]}" if takes_value else arg
+                    if param.name in seen:
+                        raise click.UsageError(
+                            f"option {'/'.join((*param.opts, *param.secondary_opts))} is given "
+                            f"twice ({seen[param.name]}, then {given}); give it once.",
+                            ctx,
+                        )
+                    seen[param.name] = given
+        return super().parse_args(ctx, args)
 
 
 def fail(error: Exception) -> None:

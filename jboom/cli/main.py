@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 
 from .._errors import JboomError
-from ._common import command_values, configure_jax, fail, schema_options
+from ._common import Command, command_values, configure_jax, fail, schema_options
 from .sweep import plot, sweep
 
 
@@ -24,7 +24,7 @@ def main() -> None:
     """jboom: optimal luffing motion of a crane boom on an elastic base."""
 
 
-@main.command()
+@main.command(cls=Command)
 @schema_options("optimize")
 @click.option(
     "--config",

@@ -16,7 +16,7 @@ from pathlib import Path
 import click
 
 from .._errors import JboomError
-from ._common import command_values, configure_jax, fail, schema_options
+from ._common import Command, command_values, configure_jax, fail, schema_options
 
 #: the exit status of `jboom sweep --strict` when a point failed
 STRICT_EXIT = 3
@@ -27,7 +27,7 @@ def failure_text(summary: dict) -> str:
     return ", ".join(f"{n} {name}" for name, n in summary["failures"].items())
 
 
-@click.command()
+@click.command(cls=Command)
 @schema_options("sweep")
 @click.option(
     "--config",

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import jboom
 from jboom.cli import main
 
 REQUIRED_KEYS = {
@@ -89,6 +90,7 @@ def test_options_and_config_file(tmp_path):
         (["--stiffness", "nan"], "finite"),
         (["--boom-mount", "0"], "boom_mount"),
         (["--alpha-start", "-10", "--alpha-end", "190"], "singular"),
+        (["--alpha-end=-30"], "psi reaches -27.98"),
         (["--max-iterations", "0"], "max_iterations"),
     ],
 )
@@ -99,6 +101,19 @@ def test_bad_input_fails_clearly_and_writes_nothing(tmp_path, args, needle):
     assert needle in result.output
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []  # no partial staging folder either
+
+
+def test_the_step_limit_of_a_run_is_sized_from_the_problem():
+    """A stiff base needs more adaptive steps than the default limit: the limit of a run's
+    simulation allows twice the equal steps per period that the criterion's simulation takes
+    (and four times the 16 per period of `jboom sweep`, which solves such a point)."""
+    from jboom._studies.optimize_run import step_limit
+
+    default = jboom.SimulationSettings().max_steps
+    assert step_limit(jboom.BoomParameters(), 1.0) == default
+    stiff = jboom.BoomParameters(stiffness=1e12)
+    periods = float(jboom.frame_natural_frequency(stiff)) * 30.0 / (2 * np.pi)
+    assert step_limit(stiff, 30.0) >= 40 * periods > 20 * default
 
 
 def test_malformed_config_file(tmp_path):

@@ -191,7 +191,7 @@ def test_open_loop_at_other_stiffness_matches_dop853():
 def test_bad_input_is_a_parameter_error():
     params = jboom.BoomParameters()
     psi = jboom.BoomMotion(jnp.linspace(0.8, 1.4, 8), jnp.asarray(-1.0), 5)
-    with pytest.raises(jboom.ParameterError, match="duration T=-1.0"):
+    with pytest.raises(jboom.ParameterError, match="duration T = -1 s"):
         evaluate_cylinder_motion(psi, params)
     soft = jboom.BoomParameters(stiffness=5e3)  # k = 2e4 < S + w
     ok = jboom.BoomMotion(jnp.linspace(0.8, 1.4, 8), jnp.asarray(1.0), 5)

@@ -75,7 +75,7 @@ def reference(tmp_path_factory):
     """The tiny sweep, run uninterrupted."""
     out = tmp_path_factory.mktemp("faults") / "reference"
     summary = run_sweep(_config(), out, progress=False)
-    assert summary["chunks_computed"] == 3 and summary["all_ok"] == 3
+    assert summary["chunks_computed"] == 3 and summary["ok"] == 3
     return out
 
 
@@ -350,7 +350,7 @@ def test_a_damaged_chunk_is_named_set_aside_and_computed_again(
     assert "Traceback" not in err
     assert (copy / "chunks" / "damaged" / CHUNKS[1]).read_bytes() == damaged
     assert summary["chunks_computed"] == 1 and summary["chunks_set_aside"] == [CHUNKS[1]]
-    assert summary["all_ok"] == 3
+    assert summary["ok"] == 3
     _assert_same_results(copy, reference)
 
 
@@ -617,5 +617,5 @@ def test_two_concurrent_sweeps_into_one_folder(reference, tmp_path):
     stdout, stderr = first.communicate(timeout=600)
     assert first.returncode == 0, stderr
     summary = json.loads(stdout)
-    assert summary["chunks_computed"] == 3 and summary["all_ok"] == 3
+    assert summary["chunks_computed"] == 3 and summary["ok"] == 3
     _assert_same_results(out, reference)

@@ -17,7 +17,14 @@ import click
 
 from .._errors import JboomError
 from .._io.folders import MANIFEST, check_output_folder, manifest_bytes
-from ._common import command_values, configure_jax, fail, output_options, schema_options
+from ._common import (
+    Command,
+    command_values,
+    configure_jax,
+    fail,
+    output_options,
+    schema_options,
+)
 from .sweep import plot, sweep
 
 
@@ -27,7 +34,7 @@ def main() -> None:
     """jboom: optimal luffing motion of a crane boom on an elastic base."""
 
 
-@main.command()
+@main.command(cls=Command)
 @schema_options("optimize")
 @click.option(
     "--config",

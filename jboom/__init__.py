@@ -75,7 +75,6 @@ _EXPORTS = {
     "optimize": "_studies.optimize_run",
     "OptimizationResult": "_problems.boom",
     "optimize_motion": "_problems.boom",
-    "solve_constrained_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
     "frame_end_forward": "_simulation.sensitivities",
     "residual_and_jacobian": "_problems.zero_residual",
@@ -95,7 +94,6 @@ _EXPORTS = {
     "fixed_steps_for": "_simulation.frame",
     "frame_initial_angle": "_simulation.frame",
     "frame_measures": "_simulation.frame",
-    "integrate_frame": "_simulation.frame",
     "simulate": "_simulation.frame",
     "Measures": "_simulation.measures",
     "measure": "_simulation.measures",
@@ -110,8 +108,6 @@ _EXPORTS = {
     "solve_point": "_studies.batch",
     "SweepConfig": "_studies.sweep",
     "run_sweep": "_studies.sweep",
-    "sweep_config_from_mapping": "_studies.sweep",
-    "parse_values": "_studies.grid",
     "load_sweep": "_io.dataset",
     "END_CONDITIONS": "_motion.trajectory",
     "BoomMotion": "_motion.trajectory",
@@ -174,7 +170,6 @@ if TYPE_CHECKING:
     from ._optim.sqp import sqp as sqp
     from ._problems.boom import OptimizationResult as OptimizationResult
     from ._problems.boom import optimize_motion as optimize_motion
-    from ._problems.boom import solve_constrained_motion as solve_constrained_motion
     from ._problems.boom import solve_motion as solve_motion
     from ._problems.cylinder import CylinderResult as CylinderResult
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
@@ -198,7 +193,6 @@ if TYPE_CHECKING:
     from ._simulation.frame import fixed_steps_for as fixed_steps_for
     from ._simulation.frame import frame_initial_angle as frame_initial_angle
     from ._simulation.frame import frame_measures as frame_measures
-    from ._simulation.frame import integrate_frame as integrate_frame
     from ._simulation.frame import simulate as simulate
     from ._simulation.integrate import equal_steps as equal_steps
     from ._simulation.integrate import integrate as integrate
@@ -214,7 +208,6 @@ if TYPE_CHECKING:
     from ._studies.batch import frame_steps as frame_steps
     from ._studies.batch import solve_batch as solve_batch
     from ._studies.batch import solve_point as solve_point
-    from ._studies.grid import parse_values as parse_values
     from ._studies.optimize_run import OptimizeRun as OptimizeRun
     from ._studies.optimize_run import optimize as optimize
     from ._studies.robust import OpenLoopResponse as OpenLoopResponse
@@ -222,4 +215,3 @@ if TYPE_CHECKING:
     from ._studies.robust import open_loop_response as open_loop_response
     from ._studies.sweep import SweepConfig as SweepConfig
     from ._studies.sweep import run_sweep as run_sweep
-    from ._studies.sweep import sweep_config_from_mapping as sweep_config_from_mapping

@@ -16,6 +16,7 @@ from scipy.optimize import brentq
 
 import jboom
 from jboom._motion.bspline import clamped_knots
+from jboom._simulation.frame import integrate_frame
 
 # The paper's values, written out independently of jboom's defaults.
 M1, M2, M, L1, L2, G, C, ARM, PHI0 = 300.0, 100.0, 900.0, 4.0, 2.0, 9.81, 5e5, 2.0, 0.0
@@ -121,7 +122,7 @@ def _simulate_batch(stiffnesses, motion):
 @jax.jit
 def _hold(params, torque, phi_start, ts):
     """The frame under a constant torque, via integrate_frame."""
-    sol = jboom.integrate_frame(
+    sol = integrate_frame(
         params,
         lambda t: torque,
         (phi_start, jnp.zeros_like(phi_start)),
@@ -220,7 +221,7 @@ def test_undriven_frame_conserves_energy():
     ts = jnp.linspace(0.0, 2.0, 401)
     e0 = reference_energy(0.05, 0.0)
     tight = jboom.SimulationSettings(rtol=1e-13, atol=1e-15)
-    sol = jboom.integrate_frame(
+    sol = integrate_frame(
         params, torque_fn=lambda t: 0.0, y0=(0.05, 0.0), t0=0.0, t1=2.0, ts=ts, settings=tight
     )
     assert bool(sol.result == diffrax.RESULTS.successful)

@@ -586,12 +586,10 @@ def test_optimize_killed_while_computing_or_writing_loses_no_result(tmp_path):
     _killed("staging", "", args)
     assert _tree(out) == previous
     (staging,) = tmp_path.glob(".run.partial-*")  # left by the dead process
-    _killed("replace", "", [*args[:-2], "--duration", "0.6", "--out", str(out)])
+    _killed("replace", "", [a if a != "0.5" else "0.6" for a in args])
     assert not staging.exists()  # cleaned by the next run
     assert not out.exists()  # killed between the two renames: the previous folder is aside
-    result = CliRunner().invoke(
-        main, [*args[:-2], "--duration", "0.6", "--json", "--out", str(out)]
-    )
+    result = CliRunner().invoke(main, [*(a if a != "0.5" else "0.6" for a in args), "--json"])
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["duration"] == 0.6
     assert json.loads((out / "config.json").read_text())["duration"] == 0.6

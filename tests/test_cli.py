@@ -60,6 +60,7 @@ def test_output_folder_holds_arrays_config_provenance_figure(paper_run):
     assert (out / "overview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_options_and_config_file(tmp_path):
     config = tmp_path / "case.toml"
     config.write_text("duration = 3.0\nn_control = 16\nframe_start = 'equilibrium'\n")

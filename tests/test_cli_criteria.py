@@ -21,6 +21,7 @@ def _run(tmp_path, *args):
     return json.loads(result.stdout)
 
 
+@pytest.mark.slow
 def test_rate_weight_and_smooth_ends_match_the_reference(tmp_path):
     summary = _run(tmp_path, "--rate-weight", "0.1", "--ends", "smooth", "--degree", "6")
     reference = solve_torque_rate_bvp(
@@ -51,6 +52,7 @@ def test_rate_weight_and_smooth_ends_match_the_reference(tmp_path):
     assert summary["residual_amplitude"] == pytest.approx(math.degrees(expected), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_default_run_reports_the_new_keys(tmp_path):
     summary = _run(tmp_path, "--n-control", "12")
     assert summary["criterion_name"] == "rms_torque"

@@ -80,6 +80,7 @@ def test_too_few_picard_iterations_are_reported():
     assert bool(frame_end_duhamel(params, motion, 0.0, panels)[2])
 
 
+@pytest.mark.slow
 def test_vmapped_over_stiffness_equals_single_lanes():
     stiffness = jnp.array([1e5, 5e5, 2e6])
     params = jboom.BoomParameters(stiffness=stiffness)

@@ -108,6 +108,7 @@ def test_measures_match_the_scipy_reference(T, frame_start):
     assert float(got.overshoot) > 0 and float(got.psi_reversal) > 0  # the motion turns back
 
 
+@pytest.mark.slow
 def test_one_sided_ends_of_a_torque_jump():
     """The cubic baseline's acceleration jumps at t = 0 and T (grid points): the peak torque is
     the limit from inside the move, J 6 Delta/T^2 + S cos(alpha_0)."""

@@ -191,6 +191,7 @@ def test_monotone_must_be_a_bool():
         jboom.SplineSpace(monotone="yes")
 
 
+@pytest.mark.slow
 def test_cli_monotone(tmp_path):
     """Without --monotone the same case overshoots by 2.42 deg (test above, through the API)."""
     runner = CliRunner()

@@ -107,6 +107,7 @@ def test_minimize_reports_divergence_for_non_finite_objective():
     assert int(result.status) == jboom.Status.DIVERGED
 
 
+@pytest.mark.slow
 def test_minimize_solves_ill_conditioned_quadratic():
     """A quadratic with condition number 1e8 (the 60-point RMS-torque problem's Hessian has
     about 2e5, growing like n^4): both methods hit the exact minimizer. (Much beyond that, the round-off of the gradient itself,

@@ -216,6 +216,7 @@ def reference_energy(phi, phi_dot):
     return 0.5 * J2 * phi_dot**2 + W * np.sin(phi) + 0.5 * C * L2**2 * (phi - PHI0) ** 2
 
 
+@pytest.mark.slow
 def test_undriven_frame_conserves_energy():
     params = jboom.BoomParameters()
     ts = jnp.linspace(0.0, 2.0, 401)
@@ -259,6 +260,7 @@ def test_static_equilibrium_is_a_fixed_point(alpha_deg):
     np.testing.assert_allclose(np.asarray(sim.torque), S * math.cos(alpha), rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_step_limit_is_reported():
     params = jboom.BoomParameters()
     settings = jboom.SimulationSettings(max_steps=10)

@@ -37,6 +37,7 @@ def _solve(solver, *, adaptive, ts, forcing=1.0, forward=False):
     return sol
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("adaptive", [False, True])
 def test_same_method_as_diffrax_dopri8(adaptive):
     ts = jnp.linspace(0.0, 2.0, 37)  # off the step grid: dense output

@@ -60,6 +60,7 @@ def test_known_answer_matches_slsqp():
     assert float(out.kkt_residual) <= 1e-8
 
 
+@pytest.mark.slow
 def test_curved_constraints_match_slsqp():
     """Rosenbrock in 4 variables on a sphere and a bilinear surface (nonconvex objective,
     curved constraints: the SR1 curvature, the l1 line search and the second-order correction
@@ -80,6 +81,7 @@ def test_curved_constraints_match_slsqp():
     np.testing.assert_allclose(out.value, ref.fun, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_vmap_lanes_match_single_solves():
     """Two starting points batched: each lane converges to its own solve's point (a finished
     lane stops changing while the other iterates)."""
@@ -99,6 +101,7 @@ def test_vmap_lanes_match_single_solves():
         np.testing.assert_allclose(batched.x[lane], single.x, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_iteration_cap_reports_status_and_violation():
     def f(x):
         return jnp.sum(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2)

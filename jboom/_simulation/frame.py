@@ -150,11 +150,13 @@ def frame_rates(params: BoomParameters, phi, phi_dot, torque):
     return phi_dot, frame_acceleration(params, phi, torque)
 
 
-def frame_field(t, y, params, torque):
-    """The vector field of (2b), `(phi, phi_dot)' = frame_field(t, (phi, phi_dot), params, M)`,
-    for `integrate(..., drive=torque_fn)` (the drive torque $M(t)$ of eq. 4)."""
-    del t
-    return frame_rates(params, *y, torque)
+def frame_field(torque_fn):
+    """The vector field `field(t, (phi, phi_dot), params)` of (2b) driven by `torque_fn(t)`."""
+
+    def field(t, y, params):
+        return frame_rates(params, *y, torque_fn(t))
+
+    return field
 
 
 def integrate_frame(
@@ -170,7 +172,7 @@ def integrate_frame(
 
     Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
     """
-    return integrate(frame_field, y0, t0, t1, settings, args=params, ts=ts, drive=torque_fn)
+    return integrate(frame_field(torque_fn), y0, t0, t1, settings, args=params, ts=ts)
 
 
 def _stage_evaluator(motion):

@@ -17,14 +17,6 @@ equal steps this is exactly the derivative of the discrete solution (an explicit
 method commutes with differentiation); with the adaptive controller the step sizes are those
 of $y$ alone (the error norm sees only $y$), so $y$ is the same as without sensitivities.
 
-**The drive on equal steps.** A field's explicit time dependence (the drive: the motion's
-torque and what else depends on $t$ alone) is usually most of its cost, and with equal steps
-every time it is evaluated at is known before the integration: $t_0 + (k + c_i)h$, $c_i$ the
-solver's stage fractions. `integrate(..., drive=u)` then evaluates $u$ at all of them at
-once (one vectorised call, `on_stage_times`) and the field reads the value it needs from that
-`StageTable`: the same values, while each of the solver's stages compiles and runs as a table
-look-up instead of a spline evaluation. With adaptive steps the field evaluates $u(t)$ itself.
-
 **Step rule.** Equal steps resolve the frame's oscillation with `steps_per_period` steps per
 period of $\\omega = \\sqrt{c l_2^2/J_2}$ (`equal_steps`, elementwise, so that each lane of a
 batch may take its own number), at least `min_steps`.
@@ -51,10 +43,8 @@ __all__ = [
     "equal_step_settings",
     "equal_steps",
     "fixed_steps_for",
-    "StageTable",
     "integrate",
     "integrate_sensitivities",
-    "on_stage_times",
 ]
 
 
@@ -209,69 +199,6 @@ def equal_step_settings(params: BoomParameters, duration, fixed_steps: int, solv
     return SimulationSettings(fixed_steps=fixed_steps, solver=solver, picard_iterations=iterations)
 
 
-def _stage_fractions(settings: SimulationSettings) -> np.ndarray:
-    """The distinct stage fractions $c_i \\in [0, 1]$ of the settings' Runge-Kutta solver (with
-    0 and 1: a step's first and last stages)."""
-    tableau = diffrax_solver(settings, looped=True).tableau
-    return np.unique(np.concatenate([[0.0, 1.0, tableau.c1], np.asarray(tableau.c)]))
-
-
-#: Bins of a step's remainder in `StageTable` look-ups.
-_BINS = 1024
-
-
-class StageTable(eqx.Module):
-    """A function of time tabulated at every stage time $t_0 + (k + c_j)h$ of equal steps
-    (`on_stage_times`); calling it at one of those times returns the tabulated value.
-
-    The look-up takes the step $k = \\lfloor (t - t_0)/h \\rfloor$ and the stage fraction
-    nearest to the remainder, through `_BINS` bins of $[0, 1]$ (each names its nearest
-    fraction). The fractions are at least $0.02$ apart, far more than a bin, so round-off in
-    the solver's times never picks the wrong one; a time on a step boundary is both the last
-    stage of step $k - 1$ and the first of step $k$, tabulated twice with one value.
-    Differentiable with respect to the values (the tangents of the tabulated function), not
-    to $t$ itself (the table's times carry the dependence on $t_0$ and $h$)."""
-
-    values: object  # a pytree whose leaves have the axes (rows * fractions, ...)
-    t0: jax.Array
-    step: jax.Array
-    nearest: jax.Array  # each bin's nearest fraction, (_BINS + 1,)
-    n_fractions: int = eqx.field(static=True)
-
-    def __call__(self, t):
-        position = (t - self.t0) / self.step
-        n_fractions = self.n_fractions
-        rows = jax.tree.leaves(self.values)[0].shape[0] // n_fractions
-        k = jnp.clip(jnp.floor(position), 0, rows - 1)
-        bin_ = jnp.clip(jnp.round((position - k) * _BINS), 0, _BINS).astype(jnp.int32)
-        index = k.astype(jnp.int32) * n_fractions + self.nearest[bin_]
-        return jax.tree.map(lambda v: v[index], self.values)
-
-
-def on_stage_times(drive, t0, t1, settings: SimulationSettings, n_steps=None, rows=None):
-    """`drive` (a function of $t$ alone) as a `StageTable` over the equal steps of `settings`
-    (`n_steps` of them on $[t_0, t_1]$, traced or not; `rows` step rows, at least
-    `n_steps + 1`, default `n_steps + 1` for a concrete `n_steps`), evaluated at every stage
-    time in one vectorised call; `drive` itself for adaptive steps (`n_steps` `None` and no
-    `settings.fixed_steps`)."""
-    if n_steps is None:
-        n_steps = settings.fixed_steps
-    if n_steps is None:
-        return drive
-    if rows is None:
-        rows = int(n_steps) + 1
-    fractions = _stage_fractions(settings)
-    step = jnp.asarray((t1 - t0) / n_steps)
-    index = jnp.arange(rows, dtype=step.dtype)
-    times = t0 + (index[:, None] + jnp.asarray(fractions)[None, :]) * step
-    values = jax.vmap(drive)(times.reshape(-1))
-    bins = np.linspace(0.0, 1.0, _BINS + 1)
-    nearest = np.argmin(np.abs(bins[:, None] - fractions[None, :]), axis=1).astype(np.int32)
-    return StageTable(
-        values, jnp.asarray(t0, step.dtype), step, jnp.asarray(nearest), fractions.size
-    )
-
-
 def _rms_norm_of_state(error):
     """diffrax's default error norm (`optimistix.rms_norm`) of the first part of a `(y, s)`
     error: the adaptive controller of a sensitivity integration sees only $y$ (the same steps
@@ -294,7 +221,6 @@ def integrate(
     looped: bool = False,
     norm=None,
     save_start: bool = False,
-    drive=None,
 ):
     """Integrate $\\dot y = $ `field(t, y, args)` from `y0` over $[t_0, t_1]$: the one call of
     `diffrax.diffeqsolve` in jboom.
@@ -311,9 +237,6 @@ def integrate(
       `RecursiveCheckpointAdjoint` (reverse-differentiable).
     - `looped`: run `"dopri8"` as `diffrax.Dopri8` (stages in a loop: a smaller program).
     - `norm`: the adaptive controller's error norm (default diffrax's RMS norm).
-    - `drive`: the field's explicit time dependence, a function of $t$ alone; the field is
-      then called as `field(t, y, args, drive(t))`, with `drive` tabulated at the stage times
-      of equal steps (`on_stage_times`; see the module's docstring).
 
     **Returns:** diffrax's `Solution`, with `throw=False` (check `sol.result`).
     """
@@ -334,10 +257,6 @@ def integrate(
     else:
         controller = diffrax.ConstantStepSize()
         dt0 = (t1 - t0) / n_steps
-    if drive is not None:
-        rows = None if settings.fixed_steps is not None else max_steps
-        drive = on_stage_times(drive, t0, t1, settings, n_steps, rows)
-        field = _driven(field, drive)
     if steps:
         grid = [diffrax.SubSaveAt(ts=ts)] if ts is not None else [diffrax.SubSaveAt(t1=True)]
         saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(t0=True, steps=True), *grid])
@@ -357,13 +276,6 @@ def integrate(
         adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
         throw=False,
     )
-
-
-def _driven(field, drive):
-    def driven(t, y, args):
-        return field(t, y, args, drive(t))
-
-    return driven
 
 
 def integrate_sensitivities(

@@ -70,11 +70,9 @@ def frame_end_forward(
     phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     if settings.solver == "duhamel":
         return frame_end_state(params, motion, phi0, settings)
+    field = frame_field(boom_torque_along(params, motion))
     y0 = (phi0, jnp.zeros_like(phi0))
-    torque = boom_torque_along(params, motion)
-    sol = integrate(
-        frame_field, y0, 0.0, motion.duration, settings, args=params, forward=True, drive=torque
-    )
+    sol = integrate(field, y0, 0.0, motion.duration, settings, args=params, forward=True)
     return sol.ys[0][-1], sol.ys[1][-1], sol.result == diffrax.RESULTS.successful
 
 
@@ -94,8 +92,9 @@ def _transition_solve(free, params, manoeuvre, space, frame_start, settings, ord
     nodes, weights, _ = motion.on_quadrature(order, max_derivative=0)
     torque_of = boom_torque_along(params, motion)
 
-    def field(t, y, args, torque):
+    def field(t, y, args):
         phi, phi_dot, transition = y
+        torque = torque_of(t)
         s, _ = _acceleration_slopes(params, phi)
         rates = frame_rates(params, phi, phi_dot, torque)
         return (*rates, jnp.stack([transition[1], s * transition[0]]))
@@ -103,7 +102,7 @@ def _transition_solve(free, params, manoeuvre, space, frame_start, settings, ord
     phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     ts = jnp.append(nodes, duration)
     y0 = (phi0, jnp.zeros_like(phi0), jnp.eye(2, dtype=phi0.dtype))
-    sol = integrate(field, y0, 0.0, duration, settings, ts=ts, forward=True, drive=torque_of)
+    sol = integrate(field, y0, 0.0, duration, settings, ts=ts, forward=True)
     nan = jnp.where(sol.result == diffrax.RESULTS.successful, 0.0, jnp.nan)
     phi, phi_dot, transition = (y + nan for y in sol.ys)
     return phi, phi_dot, transition, nodes, weights
@@ -177,19 +176,14 @@ def frame_end_jacobian(x, params, manoeuvre, space: SplineSpace, frame_start, se
     basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree)).transpose(0, 2, 1)
     curve = motion.piecewise()
 
-    def drive(t):
-        """$M(t)$ and $\\partial M/\\partial c$ over the control points (eq. 4)."""
+    def field(t, y, args):
+        phi, phi_dot, transition, _ = y
         b0, b2 = _bspline.evaluate_piecewise_derivatives(basis, t / duration, (0, 2))
         alpha, alpha_ddot = curve.derivatives(t, (0, 2))
         torque = boom_torque(params, alpha, alpha_ddot)
         d_torque = (
             params.driven_inertia * b2 / duration**2 - params.static_moment * jnp.sin(alpha) * b0
         )
-        return torque, d_torque
-
-    def field(t, y, args, torque_and_slopes):
-        phi, phi_dot, transition, _ = y
-        torque, d_torque = torque_and_slopes
         slope, g = _acceleration_slopes(params, phi)
         inverse_b = jnp.stack([-transition[0, 1] * g, transition[0, 0] * g])
         return (
@@ -201,7 +195,7 @@ def frame_end_jacobian(x, params, manoeuvre, space: SplineSpace, frame_start, se
     phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     zero = jnp.zeros_like(phi0)
     y0 = (phi0, zero, jnp.eye(2, dtype=phi0.dtype), jnp.zeros((2, space.n_control), phi0.dtype))
-    sol = integrate(field, y0, 0.0, duration, settings, forward=True, drive=drive)
+    sol = integrate(field, y0, 0.0, duration, settings, forward=True)
     phi, phi_dot, transition, quadrature = (leaf[-1] for leaf in sol.ys)
     end = jnp.stack([phi, phi_dot])
     d_end = transition @ quadrature @ dc_dx  # d(phi(T), phi'(T)) / dx

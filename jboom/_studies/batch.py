@@ -223,11 +223,12 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
     every step and on an equally spaced grid."""
     duration = motion.duration
     n_steps = frame_steps(params, duration, settings)
+    field = frame_field(boom_torque_along(params, motion))
     phi_start = frame_initial_angle(params, motion(0.0), settings.frame_start)
     grid = jnp.linspace(0.0, 1.0, settings.n_grid) * duration
     y0 = (phi_start, jnp.zeros_like(phi_start))
     sol = integrate(
-        frame_field,
+        field,
         y0,
         0.0,
         duration,
@@ -236,7 +237,6 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
         ts=grid,
         steps=True,
         n_steps=n_steps,
-        drive=boom_torque_along(params, motion),
     )
     (t_s, t_g), ((phi_s, phi_dot_s), (phi_g, phi_dot_g)) = sol.ts, sol.ys
     # the step buffers are padded past the last step: repeat the last step there, so that the

@@ -11,7 +11,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._criteria.constraints import check_feasible
-from .._errors import GeometryError, OptimizationError, ParameterError, SimulationError
+from .._errors import (
+    GeometryError,
+    OptimizationError,
+    ParameterError,
+    SimulationError,
+    format_value,
+)
 from .._model.dynamics import check_geometry
 from .._motion.trajectory import BoomMotion
 from .._optim.minimize import Status
@@ -90,21 +96,22 @@ def _check_run_simulation(simulation, settings, config: Problem) -> None:
     check_simulation(simulation, settings)
 
 
-def _check_run_geometry(params, simulation, config: Problem) -> None:
-    """`check_geometry` along the simulated optimum; where the end angles themselves are
-    regular, the advice names the options that keep the motion in range."""
-    try:
-        check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
-    except GeometryError as error:
-        ends = np.sin(np.deg2rad([config.alpha_start, config.alpha_end]) - simulation.phi[[0, -1]])
-        if np.all(ends > 1e-6) and "psi reaches" in str(error):
-            raise GeometryError(
-                f"{str(error).split(' The cylinder')[0]}: the optimal motion leaves the range "
-                "the cylinder can drive, although its end angles are in it. Shorten the move "
-                "(--duration), keep alpha between its end angles (--monotone), or bound the "
-                "motion (--max-speed, --max-torque)."
-            ) from None
-        raise
+def _check_run_geometry(params, simulation, margin: float = 1e-6) -> None:
+    """`check_geometry` along the simulated optimum; where $\\psi$ leaves the range the
+    cylinder can drive ($\\sin\\psi \\le$ `margin`, eq. 3) while its ends are in it, the
+    advice names the options that keep the motion in range."""
+    sin_psi = np.sin(simulation.psi)
+    i = int(np.argmin(sin_psi))
+    if sin_psi[i] <= margin and np.all(sin_psi[[0, -1]] > margin):
+        raise GeometryError(
+            f"eq. (3) is singular: the relative angle psi reaches "
+            f"{format_value(np.rad2deg(simulation.psi[i]), 'deg')} at "
+            f"t = {format_value(simulation.t[i], 's')}: the optimal motion leaves the range "
+            "the cylinder can drive, although its end angles are in it. Shorten the move "
+            "(--duration), keep alpha between its end angles (--monotone), or bound the "
+            "motion (--max-speed, --max-torque)."
+        )
+    check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
 
 
 def _refinement(params, duration, n_save: int) -> int:
@@ -202,7 +209,7 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
     # NumPy from here on (eager JAX would compile every small operation: seconds when cold).
     simulation, measures = jax.tree.map(np.asarray, (simulation, measures))
     _check_run_simulation(simulation, settings, config)
-    _check_run_geometry(params, simulation, config)
+    _check_run_geometry(params, simulation)
     simulation = _every(simulation, factor)
     summary = _summary(
         config,

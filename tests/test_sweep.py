@@ -151,3 +151,37 @@ def test_sharded_over_four_devices_matches_one_device(batched):
     one = np.array([np.asarray(batched.criterion), np.asarray(batched.residual_amplitude)])
     np.testing.assert_allclose(four, one, rtol=1e-12)
     assert jax.device_count() == 1  # this process is untouched
+
+
+@pytest.mark.slow
+def test_point_measures_match_the_dense_reference():
+    """The measures a sweep's point reports are those of the continuous solution: against
+    scipy's DOP853 (rtol 1e-12, dense output, extremes by root finding), angles to 1e-4 deg
+    and the rest to 1e-6 relative, for two stiffnesses at the paper's other values."""
+    from scipy_frame import dense, extremes, mean
+
+    stiffness = np.array([2e5, 8e5])
+    params, manoeuvre = broadcast_batch(
+        (jboom.BoomParameters(stiffness=stiffness), jboom.Manoeuvre(duration=1.0))
+    )
+    frame = FrameSettings(max_steps=2048, n_grid=1001)
+    batch = solve_batch(params, manoeuvre, SPACE, jboom.RMSTorque(), frame=frame)
+    angle = np.deg2rad(1e-4)
+    for i, c in enumerate(stiffness):
+        motion = jboom.BoomMotion(batch.coefficients[i], 1.0, SPACE.degree)
+        d = dense(motion, c, "zero")
+        phi = extremes(d.phi, d.phi_dot, d.T)
+        psi = extremes(d.psi, lambda t, d=d: d.alpha(t, 1) - d.phi_dot(t), d.T)
+        torque = extremes(d.torque, d.torque_rate, d.T)
+        force = extremes(d.rod_force, None, d.T)
+        assert abs(float(batch.phi_min[i]) - phi[0]) < angle
+        assert abs(float(batch.phi_max[i]) - phi[1]) < angle
+        assert abs(float(batch.psi_min[i]) - psi[0]) < angle
+        assert abs(float(batch.psi_max[i]) - psi[1]) < angle
+        rel = 1e-6
+        assert float(batch.peak_torque[i]) == pytest.approx(max(-torque[0], torque[1]), rel=rel)
+        assert float(batch.peak_rod_force[i]) == pytest.approx(max(-force[0], force[1]), rel=rel)
+        rms_force = np.sqrt(mean(lambda t, d=d: d.rod_force(t) ** 2, d.T))
+        assert float(batch.rms_rod_force[i]) == pytest.approx(rms_force, rel=rel)
+        deflection = np.sqrt(mean(lambda t, d=d: d.deflection(t) ** 2, d.T))
+        assert float(batch.phi_deviation_rms[i]) == pytest.approx(deflection, rel=rel)

@@ -20,8 +20,11 @@ jump.
 
 **Extremes.** For each quantity $q$ (with its time derivative $\\dot q$ in closed form) every step
 where $\\dot q$ changes sign is bisected to round-off, and the extremes are taken over the steps'
-ends and these roots. This assumes at most one turning point of each quantity per step (the save
-grid resolves the frame's period; the motion varies more slowly), and it finds a turning point
+ends and these roots (bracketed by bisection, then refined by a secant step on the bracket's
+rates; 12 bisections where every rate is continuous, a spline of degree 5 or more, else 30).
+This assumes at most one turning point of each quantity per step and turning points in at
+most a quarter of the steps (the save grid resolves the frame's period; the motion varies more
+slowly; a quantity with more is reported as NaN), and it finds a turning point
 at a kink (where $\\dot q$ jumps through zero) as well as at a smooth root. Where a derivative of
 the motion jumps between saved points (the impulse times of the input-shaped baselines), the
 interpolant of $\\varphi$ is of lower order on that one step.
@@ -60,9 +63,13 @@ __all__ = ["Measures", "measure", "motion_measures", "save_points_for"]
 
 #: Where a step's end values are taken, as a fraction of the step inside it (one-sided limits).
 _INSIDE = 1e-11
-#: Bisection steps per turning point: the root to 2^-30 of a step, a smooth extreme
-#: to round-off.
+#: Bisection steps per turning point: the root bracketed to 2^-30 of a step, which places
+#: a turning point at a kink (a rate that jumps through zero) to that fraction of a step.
 _BISECTIONS = 30
+#: Bisection steps where every rate is continuous (a `BoomMotion` of degree >= 5): the
+#: bracket to 2^-12 of a step, whose secant root is then within about 2^-24 of a step of the
+#: turning point, and the extreme within round-off of its value.
+_SMOOTH_BISECTIONS = 12
 #: Gauss-Legendre points per step for the RMS values of the interpolated solution.
 _GAUSS_POINTS = 4
 
@@ -243,27 +250,66 @@ _QUANTITIES = {
 }
 
 
-def _turning_points(evaluate, n_steps: int, dtype):
+def _capacity(n_steps: int) -> int:
+    """Steps per quantity whose turning point is located: a quarter of them (and a few more),
+    at least twice what a quantity oscillating with the save grid's resolution of the frame
+    (20 points per period, two turning points each) needs."""
+    return min(n_steps, n_steps // 4 + 8)
+
+
+def _turning_points(evaluate, n_steps: int, dtype, bisections: int = _BISECTIONS):
     """Per quantity (rows) and step (columns): the values at both ends of the step and at the
-    root of the quantity's rate inside it where the rate changes sign (bisected), elsewhere
-    the left end's value. `evaluate(s)` gives (values, rates) with quantity $q$ at `s[q]`."""
+    root of the quantity's rate inside it where the rate changes sign, elsewhere the left
+    end's value. `evaluate(s, steps)` gives (values, rates) with quantity $q$ at `s[q]` of the
+    steps `steps[q]` (all steps if None).
+
+    The steps where a rate changes sign are gathered (at most `_capacity` per quantity: a
+    quantity with more turning points than that is not resolved by the grid, and its values
+    are NaN); each root is bracketed by `bisections` bisection steps and then taken where the
+    secant through the bracket's rates vanishes (inside the bracket)."""
     n = len(_QUANTITIES)
     ends = jnp.broadcast_to(jnp.asarray([_INSIDE, 1 - _INSIDE], dtype)[:, None], (n, 2, n_steps))
-    values, rates = evaluate(ends)
+    values, rates = evaluate(ends, None)
     value_left, value_right = values[:, 0], values[:, 1]
     rate_left, rate_right = rates[:, 0], rates[:, 1]
     change = jnp.sign(rate_left) * jnp.sign(rate_right) < 0
 
-    def bisect(_, carry):
-        lo, hi, _ = carry
-        mid = 0.5 * (lo + hi)
-        value, rate = evaluate(mid)
-        same = jnp.sign(rate) == jnp.sign(rate_left)
-        return jnp.where(same, mid, lo), jnp.where(same, hi, mid), value
+    capacity = _capacity(n_steps)
+    found = jax.vmap(lambda c: jnp.nonzero(c, size=capacity, fill_value=n_steps)[0])(change)
+    steps = jnp.minimum(found, n_steps - 1)
+    sign = jnp.sign(jnp.take_along_axis(rate_left, steps, axis=1))
 
-    carry = (ends[:, 0], ends[:, 1], value_left)
-    _, _, value_root = jax.lax.fori_loop(0, _BISECTIONS, bisect, carry)
-    return value_left, jnp.where(change, value_root, value_left), value_right
+    def bisect(_, carry):
+        lo, hi, rate_lo, rate_hi = carry
+        mid = 0.5 * (lo + hi)
+        _, rate = evaluate(mid, steps)
+        same = jnp.sign(rate) == sign
+        return (
+            jnp.where(same, mid, lo),
+            jnp.where(same, hi, mid),
+            jnp.where(same, rate, rate_lo),
+            jnp.where(same, rate_hi, rate),
+        )
+
+    start = (
+        jnp.full(steps.shape, _INSIDE, dtype),
+        jnp.full(steps.shape, 1 - _INSIDE, dtype),
+        jnp.take_along_axis(rate_left, steps, axis=1),
+        jnp.take_along_axis(rate_right, steps, axis=1),
+    )
+    lo, hi, rate_lo, rate_hi = jax.lax.fori_loop(0, bisections, bisect, start)
+    gap = rate_lo - rate_hi
+    secant = lo + (hi - lo) * rate_lo / jnp.where(gap != 0, gap, 1.0)
+    root = jnp.where(gap != 0, jnp.clip(secant, lo, hi), 0.5 * (lo + hi))
+    value_root, _ = evaluate(root, steps)
+    rows = jnp.broadcast_to(jnp.arange(n)[:, None], steps.shape)
+    at_roots = value_left.at[rows, found].set(value_root, mode="drop")
+    unresolved = (jnp.sum(change, axis=1) > capacity)[:, None]
+
+    def checked(x):
+        return jnp.where(unresolved, jnp.nan, x)
+
+    return checked(value_left), checked(at_roots), checked(value_right)
 
 
 def _min_sin(low, high):
@@ -325,13 +371,18 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
     )
     coefficients = _hermite_coefficients(t, phi, phi_dot, phi_ddot[0], phi_ddot[1])
 
-    def evaluate(s):
-        x = _state(derivatives, t0, h, coefficients, s)
+    def evaluate(s, steps):
+        if steps is None:
+            x = _state(derivatives, t0, h, coefficients, s)
+        else:
+            x = _state(derivatives, t0[steps], h[steps], coefficients[:, steps], s)
         rows = [jax.tree.map(lambda a, q=q: a[q], x) for q in range(len(_QUANTITIES))]
         pairs = [f(params, row) for f, row in zip(_QUANTITIES.values(), rows, strict=True)]
         return jnp.stack([v for v, _ in pairs]), jnp.stack([r for _, r in pairs])
 
-    left, root, right = _turning_points(evaluate, t0.size, t.dtype)
+    smooth = isinstance(motion, BoomMotion) and motion.degree >= 5  # every rate continuous
+    bisections = _SMOOTH_BISECTIONS if smooth else _BISECTIONS
+    left, root, right = _turning_points(evaluate, t0.size, t.dtype, bisections)
     candidates = jnp.concatenate([left, root, right], axis=1)
     low = dict(zip(_QUANTITIES, jnp.min(candidates, axis=1), strict=True))
     high = dict(zip(_QUANTITIES, jnp.max(candidates, axis=1), strict=True))

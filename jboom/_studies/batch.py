@@ -58,13 +58,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._criteria.criteria import RMSTorque
 from .._errors import ParameterError
-from .._model.dynamics import (
-    boom_torque,
-    cylinder_length,
-    frame_natural_frequency,
-    rod_force,
-    static_frame_angle,
-)
+from .._model.dynamics import boom_torque
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
 from .._optim.minimize import MinimizeSettings, Status
@@ -76,6 +70,7 @@ from .._simulation.frame import (
     frame_initial_angle,
 )
 from .._simulation.integrate import SimulationSettings, equal_steps, integrate
+from .._simulation.measures import measure
 
 __all__ = [
     "FrameSettings",
@@ -99,8 +94,9 @@ class FrameSettings(eqx.Module):
     - `max_steps`: size of the step buffers, at least every lane's step count (the sweep runner
       sets it from the whole grid, so that every chunk shares one compiled program; it does not
       change the results).
-    - `n_grid`: extra samples at equally spaced times, for the peaks of the drive torque and
-      rod force (smooth, on the motion's time scale).
+    - `n_grid`: the equally spaced times at which the frame's solution is saved and measured
+      (`jboom.measure`, whose interpolant needs about 20 per period of the frame:
+      `jboom.save_points_for`; the sweep runner sizes it from the whole grid).
     - `frame_start`: `"zero"` (the paper's $\\varphi(0) = \\varphi_0$) or `"equilibrium"`.
     - `n_save`: if positive, also return $\\alpha$, $\\varphi$ and $M$ at `n_save` equally
       spaced times (trajectories); 0 returns none.
@@ -143,8 +139,9 @@ class PointResult(eqx.Module):
 
     Optimizer: `criterion` (N m for `RMSTorque`), `status` (a `jboom.Status`), `iterations`,
     `decrement`, `coefficients` (the optimal control points).
-    Drive: `peak_torque` max $|M|$, `peak_rod_force` max $|F_1|$, `rms_rod_force`.
-    Frame (from the simulation): `phi_min`, `phi_max`; `phi_deviation_rms`, the RMS over the
+    Measures (`jboom.measure` of the motion and the simulated frame: extremes of the continuous
+    solution). Drive: `peak_torque` max $|M|$, `peak_rod_force` max $|F_1|$, `rms_rod_force`.
+    Frame: `phi_min`, `phi_max`; `phi_deviation_rms`, the RMS over the
     motion of $\\varphi - \\varphi_{eq}(\\alpha)$; `residual_amplitude`
     $A_{res} = \\sqrt{(\\varphi(T) - \\varphi_{eq}(\\alpha_T))^2 + (\\dot\\varphi(T)/\\omega)^2}$;
     `psi_min`, `psi_max`.
@@ -187,40 +184,9 @@ def frame_steps(params: BoomParameters, duration, settings: FrameSettings = Fram
     return equal_steps(params, duration, settings.steps_per_period, settings.min_steps)
 
 
-def _trapezoid_mean(values, t):
-    """$\\frac1T\\int_0^T f\\,dt$ by the trapezoid rule on the samples `values` at times `t`."""
-    return jnp.sum(0.5 * (values[1:] + values[:-1]) * jnp.diff(t)) / (t[-1] - t[0])
-
-
-def _hermite_midpoints(t, y, dy):
-    """Midpoints of each step and the cubic Hermite interpolant of $(y, \\dot y)$ there."""
-    h = jnp.diff(t)
-    return 0.5 * (t[1:] + t[:-1]), 0.5 * (y[1:] + y[:-1]) + h * (dy[:-1] - dy[1:]) / 8
-
-
-def _hermite_extrema(t, y, dy):
-    """Minimum and maximum of the piecewise cubic Hermite interpolant of samples $y$ with
-    slopes $\\dot y$ (error $O(h^4)$, against $O(h^2)$ for the samples alone)."""
-    h = jnp.diff(t)
-    y0, y1, m0, m1 = y[:-1], y[1:], dy[:-1] * h, dy[1:] * h
-    # p(s) = y0 + m0 s + b s^2 + a s^3 on s in [0, 1]
-    b = 3 * (y1 - y0) - 2 * m0 - m1
-    a = 2 * (y0 - y1) + m0 + m1
-    qa, qb, qc = 3 * a, 2 * b, m0  # p'(s) = qa s^2 + qb s + qc
-    disc = jnp.maximum(qb**2 - 4 * qa * qc, 0.0)
-    root = jnp.sqrt(disc)
-    safe = jnp.where(jnp.abs(qa) > 0, qa, 1.0)
-    roots = jnp.stack([(-qb + root) / (2 * safe), (-qb - root) / (2 * safe)])
-    linear = jnp.where(jnp.abs(qb) > 0, -qc / jnp.where(jnp.abs(qb) > 0, qb, 1.0), 0.0)
-    roots = jnp.where(jnp.abs(qa) > 0, roots, linear)
-    roots = jnp.clip(roots, 0.0, 1.0)
-    values = y0 + m0 * roots + b * roots**2 + a * roots**3
-    return jnp.minimum(jnp.min(values), jnp.min(y)), jnp.maximum(jnp.max(values), jnp.max(y))
-
-
 def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameSettings):
-    """Integrate (2b) driven by the optimum's torque with this lane's equal steps; sample at
-    every step and on an equally spaced grid."""
+    """Integrate (2b) driven by the optimum's torque with this lane's equal steps, saving the
+    frame's state at `n_grid` equally spaced times."""
     duration = motion.duration
     n_steps = frame_steps(params, duration, settings)
     field = frame_field(boom_torque_along(params, motion))
@@ -228,24 +194,10 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
     grid = jnp.linspace(0.0, 1.0, settings.n_grid) * duration
     y0 = (phi_start, jnp.zeros_like(phi_start))
     sol = integrate(
-        field,
-        y0,
-        0.0,
-        duration,
-        settings.simulation,
-        args=params,
-        ts=grid,
-        steps=True,
-        n_steps=n_steps,
+        field, y0, 0.0, duration, settings.simulation, args=params, ts=grid, n_steps=n_steps
     )
-    (t_s, t_g), ((phi_s, phi_dot_s), (phi_g, phi_dot_g)) = sol.ts, sol.ys
-    # the step buffers are padded past the last step: repeat the last step there, so that the
-    # padding adds intervals of zero length
-    valid = jnp.isfinite(t_s)
-    last = jnp.sum(valid) - 1
-    steps = tuple(jnp.where(valid, x, x[last]) for x in (t_s, phi_s, phi_dot_s))
     succeeded = sol.result == diffrax.RESULTS.successful
-    return n_steps, succeeded, steps, (t_g, phi_g, phi_dot_g)
+    return n_steps, succeeded, (sol.ts, *sol.ys)
 
 
 def solve_point(
@@ -256,36 +208,14 @@ def solve_point(
     settings: MinimizeSettings = MinimizeSettings(),
     frame: FrameSettings = FrameSettings(),
 ) -> PointResult:
-    """Optimize one problem (`jboom.solve_motion`) and simulate the frame's response to the
-    optimum. Pure; `solve_batch` is its vmapped, sharded form (each lane equals this call)."""
+    """Optimize one problem (`jboom.solve_motion`), simulate the frame's response to the
+    optimum and measure it (`jboom.measure`: extremes of the continuous solution). Pure;
+    `solve_batch` is its vmapped, sharded form (each lane equals this call)."""
     result = solve_motion(params, manoeuvre, space, criterion, settings)
     motion = result.motion
-    n_steps, succeeded, (t_s, phi_s, dphi_s), (t_g, phi_g, dphi_g) = _frame_response(
-        params, motion, frame
-    )
-    # RMS of phi - phi_eq(alpha): Simpson's rule on every step, phi at the midpoints from the
-    # cubic Hermite interpolant of the steps (both O(h^4))
-    t_m, phi_m = _hermite_midpoints(t_s, phi_s, dphi_s)
-    dev_s = phi_s - static_frame_angle(params, motion(t_s))
-    dev_m = phi_m - static_frame_angle(params, motion(t_m))
-    deviation_ms = jnp.sum(
-        jnp.diff(t_s) * (dev_s[:-1] ** 2 + 4 * dev_m**2 + dev_s[1:] ** 2) / 6
-    ) / (t_s[-1] - t_s[0])
-    phi_min, phi_max = _hermite_extrema(t_s, phi_s, dphi_s)
-    # psi = alpha - phi and the drive's peaks on the grid and at every step
-    t_all = jnp.concatenate([t_s, t_g])
-    alpha_all = motion(t_all)
-    torque_all = boom_torque(params, alpha_all, motion(t_all, 2))
-    psi_all = alpha_all - jnp.concatenate([phi_s, phi_g])
-    force_all = rod_force(params, torque_all, psi_all)
-    force_g = force_all[t_s.size :]
-
-    phi_end = static_frame_angle(params, manoeuvre.alpha_end)
-    omega = frame_natural_frequency(params)
-    residual = jnp.hypot(phi_g[-1] - phi_end, dphi_g[-1] / omega)
-    lever = jnp.min(jnp.sin(psi_all))
-    length = jnp.min(cylinder_length(params, psi_all))
-    finite = jnp.all(jnp.isfinite(psi_all)) & jnp.isfinite(residual)
+    n_steps, succeeded, (t_g, phi_g, dphi_g) = _frame_response(params, motion, frame)
+    m = measure(params, motion, t_g, phi_g, dphi_g)
+    finite = jnp.all(jnp.stack([jnp.isfinite(x) for x in jax.tree.leaves(m)]))
     if frame.n_save > 0:
         t_save = jnp.linspace(0.0, 1.0, frame.n_save) * motion.duration
         alpha_save = motion(t_save)
@@ -303,18 +233,18 @@ def solve_point(
         iterations=result.iterations,
         decrement=result.decrement,
         coefficients=motion.coefficients,
-        peak_torque=jnp.max(jnp.abs(torque_all)),
-        peak_rod_force=jnp.max(jnp.abs(force_all)),
-        rms_rod_force=jnp.sqrt(_trapezoid_mean(force_g**2, t_g)),
-        phi_min=phi_min,
-        phi_max=phi_max,
-        phi_deviation_rms=jnp.sqrt(deviation_ms),
-        residual_amplitude=residual,
-        psi_min=jnp.min(psi_all),
-        psi_max=jnp.max(psi_all),
+        peak_torque=m.peak_torque,
+        peak_rod_force=m.peak_rod_force,
+        rms_rod_force=m.rms_rod_force,
+        phi_min=m.phi_min,
+        phi_max=m.phi_max,
+        phi_deviation_rms=m.deflection_rms,
+        residual_amplitude=m.residual_amplitude,
+        psi_min=m.psi_min,
+        psi_max=m.psi_max,
         frame_steps=n_steps,
         frame_ok=succeeded & finite,
-        geometry_ok=(lever > _GEOMETRY_MARGIN) & (length > _GEOMETRY_MARGIN),
+        geometry_ok=(m.sin_psi_min > _GEOMETRY_MARGIN) & (m.length_min > _GEOMETRY_MARGIN),
         t=trajectories[0],
         alpha=trajectories[1],
         phi=trajectories[2],

@@ -360,6 +360,7 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
 
     from .._io.dataset import build_dataset, write_netcdf
     from .._io.provenance import provenance
+    from .._simulation.measures import save_points_for
     from .batch import FrameSettings, broadcast_batch, frame_steps, solve_batch
 
     resumed = prepare_folder(out, config, overwrite)
@@ -380,6 +381,7 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
         steps_per_period=runner["steps_per_period"],
         min_steps=runner["min_steps"],
         max_steps=int(steps.max()),
+        n_grid=max(FrameSettings().n_grid, save_points_for(params, manoeuvre.duration)),
         frame_start=config.problem.frame_start,
         n_save=config.problem.n_save,
     )

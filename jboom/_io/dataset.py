@@ -2,12 +2,13 @@
 following the CF conventions (CF-1.10) so that any NetCDF client reads it.
 
 Dimensions are the swept parameters (coordinates: their values, in the user's units, with a
-`spacing` attribute), plus `control` (spline control points) and `time_fraction` (t/T, when
+`spacing` attribute; text for a categorical axis such as `ends`, with `categorical = "true"`
+on every axis that splits the grid into groups), plus `control` (spline control points) and `time_fraction` (t/T, when
 trajectories are saved). Variables: the criterion and the frame's measures (angles in
 degrees; NaN where a point's status makes a value meaningless), each point's `status`, the
 optimizer's status and the flags (flag variables). Attributes: `Conventions`, the
 configuration and the provenance (as JSON and as one attribute per value), the configuration's
-hash and the jboom version."""
+hash, the criterion's name and definition, the number of groups and the jboom version."""
 
 from __future__ import annotations
 
@@ -91,7 +92,9 @@ def _readable_attributes(config: dict, provenance: dict) -> dict:
     (`config_<key>`, `config_axis_<name>`, `provenance_<key>`, `provenance_<package>_version`)."""
     attrs = {}
     for axis in config["axes"]:
-        values = ", ".join(f"{v:g}" for v in axis["values"])
+        values = ", ".join(
+            f"{v:g}" if isinstance(v, float) else str(_attribute(v)) for v in axis["values"]
+        )
         attrs[f"config_axis_{axis['name']}"] = f"{axis['spacing']}: {values}"
     for key, value in config["fixed"].items():
         attrs[f"config_{key}"] = _attribute(value)
@@ -109,6 +112,28 @@ def _readable_attributes(config: dict, provenance: dict) -> dict:
     return attrs
 
 
+def _group_axes(config) -> set[str]:
+    from .._problems.schema import axis_option
+
+    return {a.name for a in config.axes if axis_option(a.name).sweep == "group"}
+
+
+def _coordinate(axis, option) -> tuple:
+    """The coordinate of a swept `axis` of `option`: its values (text for a categorical axis,
+    `"true"`/`"false"` for a boolean one), `long_name`, `spacing`, `units` from the schema and,
+    for an option that splits the grid into groups, `categorical = "true"`."""
+    values = axis.values
+    if values.dtype.kind == "b":
+        values = np.asarray(["true" if v else "false" for v in values])
+    attrs = {"long_name": option.help, "spacing": axis.spacing, **_units(option.unit)}
+    if option.kind is dict:
+        term = axis.name.split("_", 1)[1]
+        attrs["long_name"] = f"weight of the criterion term {term} (--weight {term}=W)"
+    if option.sweep == "group":
+        attrs["categorical"] = "true"
+    return axis.name, values, attrs
+
+
 def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenance: dict):
     """The `xarray.Dataset` of a finished sweep from its per-point `fields` (flat, C order;
     NaN where a value is not meaningful) and per-point `status` codes, whose meanings are the
@@ -121,15 +146,11 @@ def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenan
     import xarray as xr
 
     from .._optim.minimize import Status
-    from .._problems.schema import OPTIONS
+    from .._problems.schema import axis_option
 
     dims = [a.name for a in config.axes]
     shape = config.shape
-    coords = {}
-    for a in config.axes:
-        option = OPTIONS[a.name]
-        attrs = {"long_name": option.help, "spacing": a.spacing, **_units(option.unit)}
-        coords[a.name] = (a.name, a.values, attrs)
+    coords = {a.name: _coordinate(a, axis_option(a.name)) for a in config.axes}
     data = {}
     for field, (name, scale, unit, description) in VARIABLES.items():
         value = fields[field].reshape(shape)
@@ -200,8 +221,18 @@ def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenan
         "config_hash": config.hash,
         "provenance": json.dumps(provenance),
         "criterion_name": config.criterion_name,
+        "criterion_definition": config.criterion_definition,
         "mode": "boom",
-        "frame_start": config.problem.frame_start,
+        "frame_start": (
+            "swept (coordinate frame_start)"
+            if "frame_start" in dims
+            else config.problem.frame_start
+        ),
+        "groups": len(config.groups),
+        "groups_comment": (
+            "points that share one compiled program: one per combination of the values of "
+            + (", ".join(a.name for a in config.axes if a.name in _group_axes(config)) or "none")
+        ),
         "frame_integration": (
             f"Dopri8, equal steps per lane: max({config.runner['min_steps']}, "
             f"ceil({config.runner['steps_per_period']} * w T / 2 pi)), w = sqrt(c l2^2 / J2)"

@@ -9,7 +9,9 @@ the units of a sweep's dataset, and the table in `docs/problem.md`. Values are i
 units: angles in degrees, everything else SI; `Option.to_si` converts.
 
 Each entry also says how a sweep treats it (`Option.sweep`): `"axis"` (a numeric value that
-may differ between the lanes of one batched solve: a value or a range/list), `"fixed"` (one
+may differ between the lanes of one batched solve: a value or a range/list), `"group"` (a
+value or a list of values that change the compiled program's shape or structure: each
+combination of them is a group of the grid, one compiled, vmapped program), `"fixed"` (one
 value shared by every point), or `"no"` (the batched solver does not run it yet: only its
 default is accepted).
 
@@ -41,7 +43,9 @@ __all__ = [
     "OPTIONS",
     "SECTIONS",
     "TERM_NAMES",
+    "WEIGHT_AXIS",
     "Option",
+    "axis_option",
     "check_keys",
     "load_config_file",
     "merge_values",
@@ -95,7 +99,7 @@ class Option:
     - `optional`: `None` is a valid value, meaning `none` (a derived default, or no bound).
     - `cylinder_default`: the default in cylinder mode, if it differs; `sweep_default`: the
       default in a sweep, if it differs.
-    - `sweep`: `"axis"`, `"fixed"` or `"no"` (see the module's docstring).
+    - `sweep`: `"axis"`, `"group"`, `"fixed"` or `"no"` (see the module's docstring).
     - `commands`: the commands that take it.
     """
 
@@ -353,6 +357,7 @@ OPTIONS: dict[str, Option] = {
             optional=True,
             cylinder_default=None,
             none="resolves the frame's period (jboom.optimize_cylinder_motion)",
+            sweep="group",
         ),
         Option(
             "degree",
@@ -361,6 +366,7 @@ OPTIONS: dict[str, Option] = {
             "spline",
             "B-spline degree; >= 4 keeps the torque rate continuous",
             low=3,
+            sweep="group",
         ),
         Option(
             "ends",
@@ -370,6 +376,7 @@ OPTIONS: dict[str, Option] = {
             "End conditions: rest (alpha = alpha0/alphaT, "
             "alpha' = 0) or smooth (also alpha'' = 0: no torque jump)",
             choices=END_CONDITIONS,
+            sweep="group",
         ),
         Option(
             "monotone",
@@ -378,6 +385,7 @@ OPTIONS: dict[str, Option] = {
             "ends",
             "No reverse motion: monotone spline control "
             "points, so alpha never passes its ends (docs/monotone.md)",
+            sweep="group",
         ),
         Option(
             "weights",
@@ -388,6 +396,7 @@ OPTIONS: dict[str, Option] = {
             "--config file's weights merge term by term): torque (1 unless given), "
             "torque_rate, deflection, residual, peak_rod_force, rms_rod_force; each term is "
             "normalised (docs/criteria.md)",
+            sweep="axis",
         ),
         Option(
             "rate_weight",
@@ -397,6 +406,7 @@ OPTIONS: dict[str, Option] = {
             "delta of the torque-rate criterion sqrt(mean(M^2 + delta^2 M'^2))",
             "s",
             low=0.0,
+            sweep="axis",
         ),
         Option(
             "mode",
@@ -482,6 +492,7 @@ OPTIONS: dict[str, Option] = {
             "Frame start: phi(0) = phi0 (the paper) or static equilibrium under the load",
             choices=FRAME_STARTS,
             cylinder_default="equilibrium",
+            sweep="group",
         ),
         Option(
             "frame_solver",
@@ -541,6 +552,15 @@ OPTIONS: dict[str, Option] = {
             low=1,
             commands=("sweep",),
         ),
+        Option(
+            "force",
+            bool,
+            False,
+            "runner",
+            "Run a grid of more than 1e6 points, or one whose estimated memory exceeds this "
+            "machine's, instead of refusing it (not part of the sweep's configuration)",
+            commands=("sweep",),
+        ),
     )
 }
 
@@ -558,6 +578,7 @@ def options_for(command: str | None = None, *, section: str | None = None) -> li
 
 _SWEEP_WORDS = {
     "axis": "value or axis",
+    "group": "value or list (one group each)",
     "fixed": "one value",
     "no": "default only (not yet)",
 }
@@ -584,6 +605,19 @@ def options_table() -> str:
             lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+#: The prefix of a criterion weight's sweep axis: `weight_residual` sweeps `--weight residual=`.
+WEIGHT_AXIS = "weight_"
+
+
+def axis_option(name: str) -> Option:
+    """The `Option` of the sweep axis `name`: the option of that name, or `weights` for
+    `weight_<term>`; `ParameterError` for a name that is neither."""
+    if name.startswith(WEIGHT_AXIS) and name[len(WEIGHT_AXIS) :] in TERM_NAMES:
+        return OPTIONS["weights"]
+    check_keys({name: None}, "sweep")
+    return OPTIONS[name]
 
 
 def check_keys(mapping: Mapping, command: str | None = None) -> None:

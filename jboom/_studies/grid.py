@@ -7,7 +7,11 @@ A value specification is text, as typed on the command line or written in a conf
 - `A,B,C`: a list of values (at least one; no repeats);
 - a number (a list of one value).
 
-A config file may also give a list of numbers. Pure NumPy: nothing here imports JAX.
+A config file may also give a list of numbers. An integer option (`n_control`, `degree`) takes
+the same specifications with integer values (`parse_values(..., integer=True)`); an option of
+named choices (`ends`, `frame_start`) or a boolean one (`monotone`) takes a list of its values
+(`parse_choices`: `rest,smooth`, or a list in a config file): a *categorical* axis. Pure
+NumPy: nothing here imports JAX.
 """
 
 from __future__ import annotations
@@ -19,20 +23,38 @@ import numpy as np
 
 from .._errors import ParameterError
 
-__all__ = ["Axis", "check_positive", "chunk_slices", "parse_values", "product_points"]
+__all__ = [
+    "Axis",
+    "check_positive",
+    "chunk_slices",
+    "parse_choices",
+    "parse_values",
+    "product_points",
+]
 
 SPACINGS = ("linear", "log")
 
 
 class Axis:
-    """One swept parameter: its `name`, its `values` (float64, in the user's units) and their
-    `spacing` (`"linear"`, `"log"` or `"list"`; plots use a log axis for `"log"`)."""
+    """One swept parameter: its `name`, its `values` (in the user's units: float64, or int64,
+    text or booleans for integer, named-choice and boolean options) and their `spacing`
+    (`"linear"`, `"log"` or `"list"`; plots use a log axis for `"log"`)."""
 
     def __init__(self, name: str, values, spacing: str = "list"):
         self.name = name
-        self.values = np.asarray(values, dtype=float).reshape(-1)
+        values = np.asarray(values).reshape(-1)
+        if values.dtype.kind == "i":
+            values = values.astype(np.int64)
+        elif values.dtype.kind not in "bU":
+            values = values.astype(float)
+        self.values = values
         self.values.setflags(write=False)
         self.spacing = spacing
+
+    @property
+    def categorical(self) -> bool:
+        """Whether the values are named choices or booleans rather than numbers."""
+        return self.values.dtype.kind in "bU"
 
     def __len__(self) -> int:
         return self.values.size
@@ -66,24 +88,63 @@ def _count(text: str, name: str, spec: str) -> int:
     return n
 
 
-def parse_values(spec, name: str = "value") -> Axis:
+def parse_values(spec, name: str = "value", *, integer: bool = False) -> Axis:
     """Parse a value specification (see the module's docstring) into an `Axis` named `name`.
 
     `spec` is a string, a number or a sequence of numbers. Raises `ParameterError` naming the
     parameter and the offending text for empty or malformed input, N < 1, non-finite values,
-    a log range with a non-positive end, or repeated values.
+    a log range with a non-positive end, or repeated values; with `integer`, also for a value
+    that is not a whole number (the axis then holds integers).
     """
+    axis = _parse_numbers(spec, name)
+    if not integer:
+        return axis
+    whole = np.round(axis.values)
+    if np.any(whole != axis.values):
+        bad = axis.values[np.argmax(whole != axis.values)]
+        raise ParameterError(f"{name}: value {bad:g} is not an integer; give whole numbers.")
+    if len(np.unique(whole)) != len(whole):
+        raise ParameterError(f"{name}: the range {spec!r} repeats integer values.")
+    return Axis(name, whole.astype(np.int64), axis.spacing)
+
+
+def parse_choices(spec, name: str, choices: tuple) -> Axis:
+    """Parse a list of named choices (`"rest,smooth"`, or a sequence) or booleans (a sequence
+    of `True`/`False`, or `"true,false"`, when `choices` is `(False, True)`) into a categorical
+    `Axis`; each value must be one of `choices`, none repeated."""
+    boolean = choices == (False, True)
+    if isinstance(spec, str):
+        items = [p.strip() for p in spec.split(",")]
+        if boolean:
+            words = {"true": True, "false": False}
+            items = [words.get(p.lower(), p) for p in items]
+    elif isinstance(spec, Sequence):
+        items = list(spec)
+    else:
+        items = [spec]
+    if not items:
+        raise ParameterError(f"{name}: the list of values is empty.")
+    for item in items:
+        if item not in choices or (boolean and not isinstance(item, bool)):
+            valid = "true, false" if boolean else ", ".join(choices)
+            raise ParameterError(f"{name}: {item!r} is not one of {valid}.")
+    if len(set(items)) != len(items):
+        raise ParameterError(f"{name}: repeated value(s) in {spec!r}.")
+    return Axis(name, np.asarray(items, dtype=bool if boolean else str), "list")
+
+
+def _parse_numbers(spec, name: str) -> Axis:
     if isinstance(spec, bool):
         raise ParameterError(f"{name}: expected a number, range or list, got {spec!r}.")
     if isinstance(spec, int | float):
-        return parse_values(repr(float(spec)), name)
+        return _parse_numbers(repr(float(spec)), name)
     if isinstance(spec, Sequence) and not isinstance(spec, str):
         if len(spec) == 0:
             raise ParameterError(f"{name}: the list of values is empty.")
         for item in spec:
             if isinstance(item, bool) or not isinstance(item, int | float):
                 raise ParameterError(f"{name}: list item {item!r} is not a number.")
-        return parse_values(",".join(repr(float(v)) for v in spec), name)
+        return _parse_numbers(",".join(repr(float(v)) for v in spec), name)
     if not isinstance(spec, str):
         raise ParameterError(f"{name}: expected a number, range or list, got {spec!r}.")
     text = spec.strip()

@@ -42,11 +42,22 @@ from .._io.folders import check_output_folder, check_writable, clear_folder, fol
 from .._io.leftovers import clean_file_leftovers
 from .._io.lock import FolderLock
 from .._problems.problem import Problem
-from .._problems.schema import OPTIONS, check_keys, options_for
-from .grid import Axis, check_positive, chunk_slices, parse_values, product_points
+from .._problems.schema import OPTIONS, WEIGHT_AXIS, axis_option, check_keys, options_for
+from .grid import (
+    Axis,
+    check_positive,
+    chunk_slices,
+    parse_choices,
+    parse_values,
+    product_points,
+)
 from .status import PointStatus, failure_counts, mask_failed, point_status
 
-__all__ = ["SweepConfig", "run_sweep", "sweep_config_from_mapping"]
+__all__ = ["Group", "SweepConfig", "run_sweep", "sweep_config_from_mapping"]
+
+
+#: A grid of more points than this is refused unless the runner's `force` is set.
+MAX_POINTS = 10**6
 
 
 def _sweep_defaults() -> dict:
@@ -59,17 +70,74 @@ def _sweep_defaults() -> dict:
 
 
 def _swept_names() -> list[str]:
-    return [o.name for o in options_for() if o.sweep == "axis"]
+    return [o.name for o in options_for() if o.sweep in ("axis", "group")]
+
+
+def _option_axis(option, name: str, spec) -> Axis:
+    """The axis of `spec` (text or a list) for `option`, by its kind."""
+    if option.kind is bool:
+        return parse_choices(spec, name, (False, True))
+    if option.choices:
+        return parse_choices(spec, name, option.choices)
+    return parse_values(spec, name, integer=option.kind is int)
+
+
+def _check_axis(axis: Axis, option) -> None:
+    """Every value of `axis` checked against `option`'s type and range."""
+    if option.kind is dict:
+        check_positive(axis, allow_zero=True)
+    elif option.kind is int:
+        for value in axis.values.tolist():
+            option.check(value)
+    elif option.low == 0 and not axis.categorical:
+        check_positive(axis, allow_zero=not option.low_open, unit=" " + option.unit)
+
+
+def _item(value):
+    """A NumPy scalar of an axis as a plain Python value."""
+    return value.item() if hasattr(value, "item") else value
+
+
+@dataclasses.dataclass(frozen=True)
+class Group:
+    """The points of a sweep that share one compiled program: the `values` of the swept
+    options that change the program's shape or structure (`Option.sweep == "group"`), the
+    points' flat indices `index` (C order, increasing), and the `problem` that stands for them
+    (their group values, the fixed values and the first value of each other axis)."""
+
+    values: dict
+    index: np.ndarray
+    problem: Problem
+
+    def describe(self) -> str:
+        """The group's values in words, e.g. `"ends=smooth, n_control=40"` (`""` for none)."""
+        return ", ".join(f"{k}={_attribute_text(v)}" for k, v in self.values.items())
+
+
+def _attribute_text(value) -> str:
+    return str(value).lower() if isinstance(value, bool) else str(value)
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """A whole sweep: the swept `axes`, the `problem` every point solves (a `Problem`, or a
     mapping of its values; a swept option takes the axis' values) and the `runner`'s settings
-    (`chunk_size`, `steps_per_period`, `min_steps`: the schema's `runner` section, defaults
-    filled in). Validated at construction: every point of the grid is checked before anything
-    is computed or written; an option the batched solver cannot run yet (`Option.sweep ==
-    "no"`, e.g. `mode`, the constraints) is refused unless at its default."""
+    (`chunk_size`, `steps_per_period`, `min_steps`, `force`: the schema's `runner` section,
+    defaults filled in).
+
+    An axis is named by its option (`stiffness`, `rate_weight`, `ends`, `n_control`, ...) or,
+    for a weight of the criterion, `weight_<term>` (`weight_residual`). Numeric options of the
+    model, the manoeuvre and the criterion vary between the lanes of one compiled program;
+    the options that change its shape or structure (`Option.sweep == "group"`: `n_control`,
+    `degree`, `ends`, `monotone`, `frame_start`) split the grid into `groups`, one compiled
+    program each. A term of the criterion is in every point's program when it is given (fixed
+    or swept), also where its weight is 0.
+
+    Validated at construction, before anything is computed or written: every point's values,
+    every group's problem (its error names the group), the grid's size (at most `MAX_POINTS`
+    points) and its estimated memory (`memory_estimate`, at most the machine's), both unless
+    `force`; an option the batched solver cannot run yet (`Option.sweep == "no"`, e.g. `mode`,
+    the constraints) is refused unless at its default."""
 
     axes: tuple[Axis, ...]
     problem: Problem | Mapping = dataclasses.field(default_factory=dict)
@@ -80,22 +148,21 @@ class SweepConfig:
         if not axes:
             raise ParameterError(
                 "nothing to sweep: give a range (START:STOP:N[:log]) or a list (A,B,...) for "
-                f"at least one of {_swept_names()}."
+                f"at least one of {_swept_names()} or a criterion weight (--weight TERM=...)."
             )
         product_points(axes)  # no parameter twice
         given = self.problem.given if isinstance(self.problem, Problem) else dict(self.problem)
         for axis in axes:
-            check_keys({axis.name: None}, "sweep")
-            option = OPTIONS[axis.name]
-            if option.sweep != "axis":
+            option = axis_option(axis.name)
+            if option.sweep not in ("axis", "group"):
                 raise ParameterError(
                     f"{axis.name} cannot vary between the points of a sweep yet: give it one "
                     f"value. Options that may be swept: {_swept_names()}."
                 )
-            if axis.name in given:
+            term = axis.name[len(WEIGHT_AXIS) :] if option.kind is dict else None
+            if axis.name in given or term in given.get("weights", {}):
                 raise ParameterError(f"{axis.name} is given both as a fixed value and swept.")
-            if option.low == 0:
-                check_positive(axis, allow_zero=not option.low_open, unit=" " + option.unit)
+            _check_axis(axis, option)
         check_keys(self.runner, "sweep")
         runner = {}
         for option in options_for("sweep", section="runner"):
@@ -103,43 +170,132 @@ class SweepConfig:
         unknown = sorted(set(self.runner) - set(runner))
         if unknown:
             raise ParameterError(f"{unknown} are options of the problem, not of the runner.")
-        first = {a.name: float(a.values[0]) for a in axes}
-        try:
-            problem = Problem({**_sweep_defaults(), **given, **first})
-        except ParameterError as error:
-            raise ParameterError(f"at grid point {first}: {error}") from None
+        object.__setattr__(self, "axes", axes)
+        object.__setattr__(self, "runner", runner)
+        n_points = self.n_points
+        if n_points > MAX_POINTS and not runner["force"]:
+            raise ParameterError(
+                f"the grid has {n_points:,} points ({' x '.join(map(str, self.shape))}), more "
+                f"than {MAX_POINTS:,}: refused before anything runs. Use fewer points, or pass "
+                "--force (key force) to run it."
+            )
+        self._check_weight_lanes()
+        groups = self._build_groups(given)
+        object.__setattr__(self, "groups", groups)
+        object.__setattr__(self, "problem", groups[0].problem)
         for option in options_for():
-            value = getattr(problem, option.name)
-            if option.sweep == "no" and value != option.default_for(problem.mode, "sweep"):
+            value = getattr(self.problem, option.name)
+            if option.sweep == "no" and value != option.default_for(self.problem.mode, "sweep"):
                 raise ParameterError(
                     f"{option.name} = {value!r} cannot run in a sweep yet: the batched solver "
                     "(jboom.solve_batch) solves unconstrained boom-mode problems. Leave "
                     f"{option.name} out, or run jboom optimize for this case."
                 )
-        object.__setattr__(self, "axes", axes)
-        object.__setattr__(self, "problem", problem)
-        object.__setattr__(self, "runner", runner)
         self.batch()  # every point's parameters are checked here
+        for group in groups:
+            try:
+                self.criterion(group)
+            except ParameterError as error:
+                raise ParameterError(f"{self._in_group(group)}{error}") from None
+        self._check_memory()
+
+    def _in_group(self, group: Group) -> str:
+        return f"in the group {group.describe()}: " if group.values else ""
+
+    def _build_groups(self, given: Mapping) -> tuple[Group, ...]:
+        """The groups of the grid, in C order of their first point, each with its problem."""
+        positions = [k for k, a in enumerate(self.axes) if axis_option(a.name).sweep == "group"]
+        index = np.unravel_index(np.arange(self.n_points), self.shape)
+        group_shape = tuple(len(self.axes[k]) for k in positions)
+        if positions:
+            group_of = np.ravel_multi_index([index[k] for k in positions], group_shape)
+        else:
+            group_of = np.zeros(self.n_points, dtype=int)
+        lanes = {}
+        for axis in self.axes:
+            option = axis_option(axis.name)
+            if option.sweep == "axis" and option.kind is dict:
+                lanes.setdefault("weights", {})[axis.name[len(WEIGHT_AXIS) :]] = float(
+                    np.max(axis.values)
+                )
+            elif option.sweep == "axis":
+                lanes[axis.name] = float(axis.values[0])
+        weights = {**given.get("weights", {}), **lanes.pop("weights", {})}
+        groups = []
+        for g in range(int(np.prod(group_shape))):
+            sub = np.unravel_index(g, group_shape)
+            values = {
+                self.axes[k].name: _item(self.axes[k].values[i])
+                for k, i in zip(positions, sub, strict=True)
+            }
+            mapping = {**_sweep_defaults(), **given, **lanes, **values}
+            if weights:
+                mapping["weights"] = weights
+            try:
+                problem = Problem(mapping)
+            except ParameterError as error:
+                point = {**lanes, **values}
+                where = f"in the group {values}" if values else f"at grid point {point}"
+                raise ParameterError(f"{where}: {error}") from None
+            groups.append(Group(values, np.flatnonzero(group_of == g), problem))
+        return tuple(groups)
+
+    def _check_weight_lanes(self) -> None:
+        """Refuse a point where every weight of the criterion is 0."""
+        swept = self.lane_values()
+        terms = {a.name[len(WEIGHT_AXIS) :] for a in self.axes if axis_option(a.name).kind is dict}
+        if not terms:
+            return
+        total = np.zeros(self.n_points)
+        for term, weight in {"torque": 1.0, **self._given_weights()}.items():
+            if term not in terms:
+                total += weight
+        for term in terms:
+            total += swept[WEIGHT_AXIS + term]
+        if np.any(total <= 0):
+            i = int(np.argmax(total <= 0))
+            point = {name: _item(values[i]) for name, values in swept.items()}
+            raise ParameterError(
+                f"at grid point {point}: every weight of the criterion is 0, there is nothing "
+                "to minimize. Give a term a positive weight at every point (torque weighs 1 "
+                "unless given)."
+            )
+
+    def _given_weights(self) -> dict:
+        given = self.problem.given if isinstance(self.problem, Problem) else dict(self.problem)
+        return dict(given.get("weights", {}))
 
     @classmethod
     def from_mapping(cls, mapping: Mapping) -> SweepConfig:
         """A `SweepConfig` from `{key: value}` (the keys of `jboom sweep`: every option of the
         schema): a value of a numeric option given as text (`"1e5:1e7:64:log"`,
-        `"0,450,900"`) or a list of numbers is an axis; anything else a fixed value."""
+        `"0,450,900"`) or a list of numbers is an axis, and so is a list of values of an
+        option of choices or a boolean (`"rest,smooth"`, `[false, true]`) and a weight given
+        as text or a list (`weights = {residual = "0,1,10"}`: the axis `weight_residual`);
+        anything else is a fixed value."""
         check_keys(mapping, "sweep")
         axes, values, runner = [], {}, {}
         for key, value in mapping.items():
             option = OPTIONS[key]
-            numeric = option.kind in (int, float) and not isinstance(value, bool)
             if option.section == "runner":
                 runner[key] = value
-            elif isinstance(value, list | tuple) or (numeric and isinstance(value, str)):
-                if option.sweep != "axis":
+            elif option.kind is dict and isinstance(value, Mapping):
+                fixed = {}
+                for term, weight in value.items():
+                    if isinstance(weight, str | list | tuple):
+                        axes.append(parse_values(weight, WEIGHT_AXIS + str(term)))
+                        axis_option(WEIGHT_AXIS + str(term))  # a known term
+                    else:
+                        fixed[term] = weight
+                if fixed or not value:
+                    values[key] = fixed
+            elif _is_axis(option, value):
+                if option.sweep not in ("axis", "group"):
                     raise ParameterError(
                         f"{key} cannot vary between the points of a sweep yet: give it one "
                         f"value, got {value!r}. Options that may be swept: {_swept_names()}."
                     )
-                axes.append(parse_values(value, key))
+                axes.append(_option_axis(option, key, value))
             else:
                 values[key] = value
         return cls(tuple(axes), values, runner)
@@ -156,13 +312,16 @@ class SweepConfig:
 
     def to_dict(self) -> dict:
         """The axes, the problem's values (`fixed`, without the swept options) and the
-        runner's settings: the record of `sweep.json` and of the dataset."""
+        runner's settings (without `force`): the record of `sweep.json` and of the dataset."""
         swept = {a.name for a in self.axes}
         fixed = {k: v for k, v in self.problem.to_dict().items() if k not in swept}
+        fixed["weights"] = {
+            k: v for k, v in fixed["weights"].items() if WEIGHT_AXIS + k not in swept
+        }
         return {
             "axes": [a.to_dict() for a in self.axes],
             "fixed": dict(sorted(fixed.items())),
-            **self.runner,
+            **{k: v for k, v in self.runner.items() if k != "force"},
         }
 
     @property
@@ -170,12 +329,17 @@ class SweepConfig:
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    def batch(self, index=None):
-        """`(BoomParameters, Manoeuvre)` of the points `index` (default: all), each leaf of
-        leading length `len(index)`. A `ParameterError` names the first bad point."""
+    def lane_values(self, index=None) -> dict[str, np.ndarray]:
+        """The swept values of the points `index` (default: all), one flat array per axis."""
         swept = product_points(self.axes)
         if index is not None:
             swept = {k: v[index] for k, v in swept.items()}
+        return swept
+
+    def batch(self, index=None):
+        """`(BoomParameters, Manoeuvre)` of the points `index` (default: all), each leaf of
+        leading length `len(index)`. A `ParameterError` names the first bad point."""
+        swept = self.lane_values(index)
         try:
             params = self.problem.parameters(swept)
             manoeuvre = self.problem.manoeuvre(swept)
@@ -188,7 +352,8 @@ class SweepConfig:
         return broadcast_batch(params, size), broadcast_batch(manoeuvre, size)
 
     def _raise_at_first_bad_point(self):
-        swept = product_points(self.axes)
+        names = [o.name for o in options_for() if o.section in ("model", "manoeuvre")]
+        swept = {k: v for k, v in product_points(self.axes).items() if k in names}
         for i in range(self.n_points):
             point = {name: float(values[i]) for name, values in swept.items()}
             try:
@@ -196,41 +361,170 @@ class SweepConfig:
             except ParameterError as error:
                 raise ParameterError(f"at grid point {point}: {error}") from None
 
-    def minimize_settings(self):
-        return self.problem.minimize_settings()
+    def minimize_settings(self, group: Group | None = None):
+        return (group or self.groups[0]).problem.minimize_settings()
+
+    @property
+    def criterion_swept(self) -> list[str]:
+        """The axes of the criterion: `rate_weight` and `weight_<term>`."""
+        return [
+            a.name for a in self.axes if a.name == "rate_weight" or axis_option(a.name).kind is dict
+        ]
 
     @property
     def criterion_name(self) -> str:
         """`"rms_torque"` (eq. 5), or the weighted criterion's terms, e.g.
-        `"weighted: torque=1, residual=10"` (with `rate_weight` if not 0)."""
+        `"weighted: torque=1, residual=10"` (with `rate_weight` if not 0); a swept weight or
+        `rate_weight` is named by its axis (`residual=weight_residual`)."""
+        swept = set(self.criterion_swept)
         problem = self.problem
-        if problem.trivial_criterion:
+        if problem.trivial_criterion and not swept:
             return "rms_torque"
         weights = {"torque": 1.0, **problem.weights}
-        text = "weighted: " + ", ".join(f"{k}={float(w):g}" for k, w in weights.items())
+        text = "weighted: " + ", ".join(
+            f"{k}={WEIGHT_AXIS + k if WEIGHT_AXIS + k in swept else f'{float(w):g}'}"
+            for k, w in weights.items()
+        )
+        if "rate_weight" in swept:
+            return text + "; rate_weight=rate_weight (swept) s"
         return text + (f"; rate_weight={problem.rate_weight:g} s" if problem.rate_weight else "")
 
-    def criterion(self, steps_per_period: int = 20):
-        """The criterion of every point: `RMSTorque()` without `weights` and `rate_weight`,
-        else the problem's `WeightedCriterion` (as `jboom optimize`'s) whose simulated terms
-        use equal steps, `steps_per_period` per frame period, sized for the stiffest point and
-        the longest duration of the grid (`jboom.fixed_steps_for`): one static setting, so one
-        compiled program for every chunk."""
-        from .._criteria.criteria import RMSTorque
+    @property
+    def criterion_definition(self) -> str:
+        """The criterion's definition in words and formulas (the dataset's attribute)."""
+        if self.criterion_name == "rms_torque":
+            return "RMS drive torque sqrt(mean(M^2)) (eq. 5), N m"
+        return (
+            "S sqrt(sum_i w_i (v_i/s_i)^2) (N m, an equivalent torque; docs/criteria.md): "
+            "terms v_i with reference scales s_i, torque = C_delta = sqrt(mean(M^2 + delta^2 "
+            f"M'^2)) with delta = rate_weight; {self.criterion_name.removeprefix('weighted: ')}"
+        )
 
-        if self.problem.trivial_criterion:
+    def criterion(self, group: Group | None = None, steps_per_period: int = 20):
+        """The criterion of the points of `group` (default: the first): `RMSTorque()` without
+        `weights` and `rate_weight`, else the group's `WeightedCriterion` (as `jboom
+        optimize`'s) with a leading axis of the group's points on its weights and
+        `rate_weight` where they are swept; its simulated terms use equal steps,
+        `steps_per_period` per frame period, sized for the group's stiffest point and longest
+        duration (`jboom.fixed_steps_for`): one static setting, so one compiled program for
+        every chunk of the group."""
+        from .._criteria.criteria import RMSTorque, WeightedCriterion
+
+        group = group or self.groups[0]
+        problem = group.problem
+        swept = self.criterion_swept
+        if problem.trivial_criterion and not swept:
             return RMSTorque()
-        params, manoeuvre = self.batch()
-        return self.problem.criterion(params, np.asarray(manoeuvre.duration), steps_per_period)
+        params, manoeuvre = self.batch(group.index)
+        criterion = problem.criterion(params, np.asarray(manoeuvre.duration), steps_per_period)
+        if not swept:
+            return criterion
+        lanes = self.lane_values(group.index)
+        weights = {
+            name: lanes.get(WEIGHT_AXIS + name, np.full(group.index.size, float(weight)))
+            for name, weight in criterion.weights.items()
+        }
+        rate = lanes.get("rate_weight", np.full(group.index.size, float(criterion.rate_weight)))
+        return WeightedCriterion(
+            weights,
+            rate,
+            frame_start=criterion.frame_start,
+            simulation=criterion.simulation,
+            n_grid=criterion.n_grid,
+            sharpness=criterion.sharpness,
+            quadrature_order=criterion.quadrature_order,
+        )
 
-    def space(self):
-        return self.problem.space()
+    def space(self, group: Group | None = None):
+        return (group or self.groups[0]).problem.space()
+
+    # -- size -----------------------------------------------------------------------------
+
+    def memory_estimate(self) -> int:
+        """A rough estimate (bytes) of the sweep's largest memory: the chunk being solved
+        (per lane, the frame response's step buffers, the criterion's simulation with its
+        sensitivities over the control points, the optimizer's curvature and the saved
+        trajectories) plus every point's results, held about three times over (the chunk
+        files, the assembled fields, the dataset)."""
+        from .batch import FrameSettings
+
+        lanes = min(self.runner["chunk_size"], self.n_points)
+        n_save = self.problem.n_save
+        n_grid = FrameSettings().n_grid
+        chunk = 0
+        widest = 0
+        for group in self.groups:
+            params, manoeuvre = self.batch(group.index)
+            steps = _equal_steps(params, manoeuvre.duration, self.runner)
+            n = group.problem.space().n_control
+            widest = max(widest, n)
+            simulated = 0
+            if not group.problem.trivial_criterion or self.criterion_swept:
+                if group.problem.criterion(params, np.asarray(manoeuvre.duration)).needs_simulation:
+                    simulated = 13 * int(np.max(steps)) * 2 * (n + 1)
+            per_lane = 40 * int(np.max(steps)) + 10 * n_grid + 4 * n * n + simulated + 4 * n_save
+            chunk = max(chunk, 8 * min(lanes, group.index.size) * per_lane)
+        results = 3 * 8 * self.n_points * (widest + 3 * n_save + 24)
+        return chunk + results
+
+    def _check_memory(self) -> None:
+        available = _machine_memory()
+        if self.runner["force"] or available is None:
+            return
+        needed = self.memory_estimate()
+        if needed > available:
+            raise ParameterError(
+                f"the sweep needs an estimated {_bytes_text(needed)} of memory, more than this "
+                f"machine's {_bytes_text(available)} ({self.n_points:,} points, chunk_size "
+                f"{self.runner['chunk_size']}, n_save {self.problem.n_save}): refused before "
+                "anything runs. Use fewer points, a smaller --chunk-size or --n-save, or pass "
+                "--force (key force) to run it."
+            )
+
+
+def _is_axis(option, value) -> bool:
+    """Whether `value` of `option` (from a config file or the command line) is an axis: a list,
+    or text that is a range or list of a numeric option, or a list of choices."""
+    if isinstance(value, list | tuple):
+        return True
+    if not isinstance(value, str):
+        return False
+    if option.choices:
+        return "," in value
+    return option.kind in (int, float)
+
+
+def _equal_steps(params, duration, runner) -> np.ndarray:
+    """Each point's equal frame steps (`jboom.frame_steps` with the runner's settings)."""
+    from .batch import FrameSettings, frame_steps
+
+    settings = FrameSettings(
+        steps_per_period=runner["steps_per_period"], min_steps=runner["min_steps"]
+    )
+    return np.asarray(frame_steps(params, duration, settings))
+
+
+def _machine_memory() -> int | None:
+    """The machine's physical memory in bytes (`None` where the system does not say)."""
+    import os
+
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _bytes_text(n: int) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e3:.3g} kB"
 
 
 def sweep_config_from_mapping(mapping: Mapping) -> SweepConfig:
     """`SweepConfig.from_mapping`: a swept option's value is a range or list (text like
     `"1e5:1e7:64:log"` or `"0,450,900"`, or a list of numbers); a number is a fixed value.
-    Runner keys: `chunk_size`, `steps_per_period`, `min_steps`."""
+    Runner keys: `chunk_size`, `steps_per_period`, `min_steps`, `force`."""
     return SweepConfig.from_mapping(mapping)
 
 
@@ -336,8 +630,10 @@ def run_sweep(
 ) -> dict:
     """Run (or resume) the sweep `config` into the folder `out`; returns the summary.
 
-    `criterion` defaults to `config.criterion()`; any criterion pytree works (its array leaves
-    are shared by every point).
+    Each group of `config.groups` is one compiled, vmapped program (`jboom.solve_batch`); its
+    points are cut into chunks of at most `chunk_size`, computed group by group. `criterion`
+    defaults to each group's `config.criterion(group)`; any criterion pytree works (its
+    array leaves are shared by every point).
 
     The folder is checked first (`jboom._io.folders.check_output_folder`): missing, empty, or
     a sweep's (resumed if it is this one); anything else is refused unless `overwrite`, which
@@ -355,49 +651,80 @@ def run_sweep(
         return _run_locked(config, out, progress, devices, criterion, argv, overwrite)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """How a sweep is computed: per group its batch (parameters, manoeuvre, criterion, over
+    the group's points) and frame settings, and the chunks, each `(group number, point
+    indices)`: a group's points sorted by their frame steps (most first), cut into chunks;
+    the groups' chunks one after another."""
+
+    batches: list
+    frames: list
+    chunks: list
+
+
+def _plan(config: SweepConfig, criterion) -> _Plan:
+    from .batch import FrameSettings, broadcast_batch
+
+    runner = config.runner
+    batches, frames, chunks = [], [], []
+    for g, group in enumerate(config.groups):
+        params, manoeuvre = config.batch(group.index)
+        steps = _equal_steps(params, manoeuvre.duration, runner)
+        lanes = criterion if criterion is not None else config.criterion(group)
+        batches.append((params, manoeuvre, broadcast_batch(lanes, group.index.size)))
+        frames.append(
+            FrameSettings(
+                steps_per_period=runner["steps_per_period"],
+                min_steps=runner["min_steps"],
+                max_steps=int(steps.max()),
+                frame_start=group.problem.frame_start,
+                n_save=group.problem.n_save,
+            )
+        )
+        order = group.index[np.argsort(-steps, kind="stable")]
+        chunks += [(g, index) for index in chunk_slices(order, runner["chunk_size"])]
+    return _Plan(batches, frames, chunks)
+
+
+def _widen(fields: dict, n_control: int) -> dict:
+    """`fields` with the control points padded with NaN to `n_control` columns (the widest
+    group's), so that every chunk's fields have one shape."""
+    coefficients = fields["coefficients"]
+    extra = n_control - coefficients.shape[-1]
+    if extra > 0:
+        pad = np.full((coefficients.shape[0], extra), np.nan)
+        fields = {**fields, "coefficients": np.concatenate([coefficients, pad], axis=-1)}
+    return fields
+
+
 def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> dict:
     from tqdm import tqdm
 
     from .._io.dataset import build_dataset, write_netcdf
     from .._io.provenance import provenance
-    from .batch import FrameSettings, broadcast_batch, frame_steps, solve_batch
+    from .batch import solve_batch
 
     resumed = prepare_folder(out, config, overwrite)
     _clean_leftovers(out)
-    criterion = config.criterion() if criterion is None else criterion
-    params, manoeuvre = config.batch()
     runner = config.runner
-    steps = np.asarray(
-        frame_steps(
-            params,
-            manoeuvre.duration,
-            FrameSettings(
-                steps_per_period=runner["steps_per_period"], min_steps=runner["min_steps"]
-            ),
-        )
-    )
-    frame = FrameSettings(
-        steps_per_period=runner["steps_per_period"],
-        min_steps=runner["min_steps"],
-        max_steps=int(steps.max()),
-        frame_start=config.problem.frame_start,
-        n_save=config.problem.n_save,
-    )
-    order = np.argsort(-steps, kind="stable")
-    chunks = chunk_slices(order, runner["chunk_size"])
+    plan = _plan(config, criterion)
+    index_of = [index for _, index in plan.chunks]
     if not resumed:
         record = {"config": config.to_dict(), "config_hash": config.hash}
-        record.update(points=config.n_points, chunks=len(chunks))
+        record.update(points=config.n_points, chunks=len(plan.chunks), groups=len(config.groups))
         write_atomic(out / "sweep.json", json_bytes(record))
-    set_aside_now = _verify_chunks(out, chunks, config.hash)
+    set_aside_now = _verify_chunks(out, index_of, config.hash)
     (out / "chunks").mkdir(exist_ok=True)
     check_writable(out / "chunks")
-    space, settings = config.space(), config.minimize_settings()
+    spaces = [config.space(group) for group in config.groups]
+    settings = [config.minimize_settings(group) for group in config.groups]
+    n_control = max(space.n_control for space in spaces)
     start = time.perf_counter()
-    done = [j for j in range(len(chunks)) if _chunk_path(out, j).exists()]
+    done = [j for j in range(len(plan.chunks)) if _chunk_path(out, j).exists()]
     bar = tqdm(
         total=config.n_points,
-        initial=sum(len(chunks[j]) for j in done),
+        initial=sum(len(index_of[j]) for j in done),
         unit="pt",
         desc="sweep",
         disable=not progress,
@@ -408,45 +735,50 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
     computed = []
     with bar:
         for _ in range(3):  # later passes recompute the chunks unlike the others (`_gather`)
-            for j, index in enumerate(chunks):
+            for j, (g, index) in enumerate(plan.chunks):
                 path = _chunk_path(out, j)
                 if path.exists():
                     continue
+                # the chunk's lanes within its group's batch, padded with its last lane
+                lanes = np.searchsorted(config.groups[g].index, index)
                 padded = np.concatenate(
-                    [index, np.full(runner["chunk_size"] - index.size, index[-1])]
+                    [lanes, np.full(runner["chunk_size"] - lanes.size, lanes[-1])]
                 )
                 t0 = time.perf_counter()
+                params, manoeuvre, lane_criterion = _take_points(plan.batches[g], padded)
                 result = solve_batch(
-                    *_take_points((params, manoeuvre), padded),
-                    space,
-                    broadcast_batch(criterion, padded.size),
-                    settings,
-                    frame,
+                    params,
+                    manoeuvre,
+                    spaces[g],
+                    lane_criterion,
+                    settings[g],
+                    plan.frames[g],
                     devices,
                 )
                 fields = {k: v[: index.size] for k, v in point_fields(result).items()}
-                save_chunk(path, index, fields, config.hash)
+                save_chunk(path, index, _widen(fields, n_control), config.hash)
                 if first_chunk_seconds is None:
                     first_chunk_seconds = time.perf_counter() - t0
                 computed.append(j)
                 bar.update(index.size)
-            fields, unlike = _gather(out, chunks, config, computed[0] if computed else None)
+            fields, unlike = _gather(out, index_of, config, computed[0] if computed else None)
             if not unlike:
                 break
             for j in unlike:
                 _set_aside(out, j, "its fields' shapes or dtypes differ from this run's")
-                bar.update(-len(chunks[j]))
+                bar.update(-len(index_of[j]))
             set_aside_now += unlike
         else:
             raise ParameterError(f"the chunk files in {out / 'chunks'} do not agree; rerun.")
     seconds = time.perf_counter() - start
     codes = point_status(fields["status"], fields["frame_ok"], fields["geometry_ok"])
-    fields = mask_failed(fields, codes, tuple(config.problem.weights))
+    terms = {*config.problem.weights, *(t for g in config.groups for t in g.problem.weights)}
+    fields = mask_failed(fields, codes, tuple(sorted(terms)))
     record = provenance(argv)
     dataset = build_dataset(config, fields, codes, PointStatus, record)
     write_netcdf(dataset, out / "sweep.nc")
     summary = summarise(
-        config, fields, codes, seconds, len(computed), len(chunks), first_chunk_seconds
+        config, fields, codes, seconds, len(computed), len(plan.chunks), first_chunk_seconds
     )
     summary.update(output_dir=str(out), resumed=resumed)
     summary.update(chunks_set_aside=[_chunk_path(out, j).name for j in set_aside_now])
@@ -520,7 +852,8 @@ def summarise(config, fields, codes, seconds, computed, n_chunks, first_chunk_se
         "first_chunk_seconds": first_chunk_seconds,
         "chunks": n_chunks,
         "chunks_computed": computed,
-        "swept": {a.name: [float(a.values[0]), float(a.values[-1]), len(a)] for a in config.axes},
+        "groups": len(config.groups),
+        "swept": {a.name: [_item(a.values[0]), _item(a.values[-1]), len(a)] for a in config.axes},
         "criterion_min": float(np.min(criterion)) if criterion.size else None,
         "criterion_max": float(np.max(criterion)) if criterion.size else None,
         "max_frame_steps": int(np.max(fields["frame_steps"])),

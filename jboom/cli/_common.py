@@ -15,6 +15,9 @@ from .._problems.schema import OPTIONS, Option, load_config_file, merge_values, 
 
 #: How `jboom sweep` reads a value of an option that may be swept.
 AXIS_HELP = "A value, or an axis START:STOP:N[:log] or A,B,..."
+#: How `jboom sweep` reads an option that splits the grid into groups.
+GROUP_HELP = "A value, or a list A,B,... (or a range, for integers): one compiled group each."
+GROUP_HELP_BOOL = "One value for the sweep (a config file may list [false, true])."
 
 
 def quick_compile_flags() -> list[str]:
@@ -67,9 +70,10 @@ def configure_jax(quick_compile: bool = False) -> None:
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 
-def parse_weights(values) -> dict:
+def parse_weights(values, axes: bool = False) -> dict:
     """`("deflection=1", "residual=10")` -> `{"deflection": 1.0, "residual": 10.0}`; a term
-    given twice is an error naming it."""
+    given twice is an error naming it. With `axes` (`jboom sweep`), a weight that is not one
+    number stays text: a range or list, `residual=0,1,10`."""
     weights, given = {}, {}
     for item in values:
         name, sep, number = item.partition("=")
@@ -77,7 +81,9 @@ def parse_weights(values) -> dict:
         try:
             weight = float(number)
         except ValueError:
-            sep = ""
+            weight = number.strip()
+            if not (axes and weight):
+                sep = ""
         if not sep:
             raise click.BadParameter(f"expected TERM=WEIGHT (e.g. residual=10), got {item!r}.")
         if name in weights:
@@ -150,7 +156,9 @@ def _help(option: Option, command: str) -> str:
         detail = [option.unit] if option.unit else []
     text = option.help + (f" ({'; '.join(detail)})" if detail else "") + "."
     if command == "sweep" and option.sweep == "axis":
-        text += f" {AXIS_HELP}"
+        text += f" {AXIS_HELP}" + (" for each TERM." if option.kind is dict else "")
+    if command == "sweep" and option.sweep == "group":
+        text += " " + (GROUP_HELP_BOOL if option.kind is bool else GROUP_HELP)
     if command == "sweep" and option.sweep == "no":
         text += " jboom sweep: the default only (the batched solver does not run it yet)."
     default = option.default_note(command)
@@ -168,13 +176,13 @@ def _click_option(option: Option, command: str):
             option.name,
             multiple=True,
             metavar="TERM=W",
-            callback=lambda ctx, param, value: parse_weights(value),
+            callback=lambda ctx, param, value: parse_weights(value, command == "sweep"),
             help=help_text,
         )
-    if option.choices:
+    if command == "sweep" and option.sweep in ("axis", "group"):
+        kind = str  # a value, a range or a list: read by the sweep's axes
+    elif option.choices:
         kind = click.Choice(option.choices)
-    elif command == "sweep" and option.sweep == "axis":
-        kind = str
     else:
         kind = option.kind
     return click.option(option.flag, option.name, type=kind, default=None, help=help_text)
@@ -191,14 +199,16 @@ def schema_options(command: str):
     return decorate
 
 
-def _number_or_text(text: str):
-    """A plain number is a fixed value; anything else (a range, a list) stays text (an axis)."""
-    if ":" not in text and "," not in text:
-        try:
-            return float(text)
-        except ValueError:
-            pass
-    return text
+def _number_or_text(text: str, option: Option):
+    """A plain number is a fixed value (an integer for an integer option); anything else (a
+    range, a list, a name of a choice) stays text."""
+    if option.choices or ":" in text or "," in text:
+        return text
+    try:
+        number = float(text)
+    except ValueError:
+        return text
+    return int(number) if option.kind is int and number.is_integer() else number
 
 
 def command_values(config_file: Path | None, options: dict, command: str) -> dict:
@@ -208,8 +218,9 @@ def command_values(config_file: Path | None, options: dict, command: str) -> dic
     for name, value in options.items():
         if value is None or (name == "weights" and not value):
             continue  # not given
-        if command == "sweep" and isinstance(value, str) and OPTIONS[name].sweep == "axis":
-            value = _number_or_text(value)
+        option = OPTIONS[name]
+        if command == "sweep" and isinstance(value, str) and option.sweep in ("axis", "group"):
+            value = _number_or_text(value, option)
         given[name] = value
     values = load_config_file(config_file) if config_file else {}
     return merge_values(values, given)

@@ -49,8 +49,10 @@ def test_every_schema_entry_is_an_option_of_the_commands_that_take_it(command):
         if option.unit:
             assert f"({option.unit}" in text, option.name
         assert f"[default: {option.default_note(command)}]" in text, option.name
-        if command == "sweep" and option.sweep == "axis":
+        if command == "sweep" and option.sweep == "axis" and option.kind is not dict:
             assert f"{option.flag} TEXT" in text  # a value or an axis
+        if command == "sweep" and option.sweep == "group" and option.kind is not bool:
+            assert f"{option.flag} TEXT" in text  # a value or a list of groups
 
 
 def test_runner_options_are_the_sweeps_only():
@@ -139,8 +141,8 @@ def test_a_wrong_value_names_the_key_the_range_and_the_unit(tmp_path, command, v
         (["--mode", "cylinder"], "mode = 'cylinder' cannot run in a sweep yet"),
         (["--zero-residual"], "zero_residual = True cannot run in a sweep yet"),
         (["--max-speed", "50"], "max_speed = 50.0 cannot run in a sweep yet"),
-        (["--rate-weight", "0,0.1"], "Invalid value for '--rate-weight'"),  # one number
-        (["--n-control", "12,16"], "Invalid value for '--n-control'"),
+        (["--gtol", "1e-8,1e-9"], "Invalid value for '--gtol'"),  # one number
+        (["--max-iterations", "50,100"], "Invalid value for '--max-iterations'"),
     ],
 )
 def test_sweep_names_the_options_it_cannot_run_yet(tmp_path, args, message):
@@ -152,8 +154,8 @@ def test_sweep_names_the_options_it_cannot_run_yet(tmp_path, args, message):
 
 
 def test_a_config_file_axis_of_a_fixed_option_is_refused():
-    with pytest.raises(jboom.ParameterError, match="rate_weight cannot vary between the points"):
-        SweepConfig.from_mapping({"stiffness": "1e5,2e5", "rate_weight": [0.0, 0.1]})
+    with pytest.raises(jboom.ParameterError, match="gtol cannot vary between the points"):
+        SweepConfig.from_mapping({"stiffness": "1e5,2e5", "gtol": [1e-8, 1e-9]})
 
 
 def test_sweep_takes_the_options_of_optimize_as_fixed_values():

@@ -200,7 +200,7 @@ class SweepConfig:
         self._check_memory()
 
     def _in_group(self, group: Group) -> str:
-        return f"in the group {group.describe()}: " if group.values else ""
+        return f"in the group {group.values}: " if group.values else ""
 
     def _build_groups(self, given: Mapping) -> tuple[Group, ...]:
         """The groups of the grid, in C order of their first point, each with its problem."""

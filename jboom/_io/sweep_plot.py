@@ -160,10 +160,12 @@ def sweep_figure(dataset, variables):
     """Panels of the variables of `variables` over a sweep's parameters.
 
     The numeric swept parameters give the axes: a curve against one, a heatmap (log colour
-    scale where the values span decades) over two. The categorical ones (`categorical_dims`:
-    `ends`, `n_control`, ...) give one curve per combination of their values (legend by
-    value) beside a numeric parameter, or one heatmap panel per combination beside two; a
-    sweep over categorical parameters only draws its first one along the axis.
+    scale where the values span decades) over two (the two with the most values, if there
+    are more). The categorical ones (`categorical_dims`: `ends`, `n_control`, ...) and any
+    further numeric ones give one curve per combination of their values (legend by value)
+    beside a numeric parameter, or one heatmap panel per combination beside two; a sweep over
+    categorical parameters only draws its first one along the axis. A figure of more than
+    `MAX_PANELS` panels is refused, naming `--variable`.
 
     Failed points (a `status` other than `ok`) are left out of the curves and heatmaps and
     marked instead, one marker per status, named with its count in the legend: on a curve at
@@ -180,11 +182,10 @@ def sweep_figure(dataset, variables):
     numeric = [d for d in dims if d not in categories]
     if not numeric:
         numeric, categories = categories[:1], categories[1:]
-    if len(numeric) > 2:
-        raise ParameterError(
-            "jboom plot draws sweeps over one or two numeric parameters (and any categorical "
-            f"ones); this one sweeps the numeric {numeric}."
-        )
+    if len(numeric) > 2:  # the two longest numeric axes are drawn along axes, the others by value
+        longest = sorted(numeric, key=lambda d: -dataset[d].size)[:2]
+        categories += [d for d in numeric if d not in longest]
+        numeric = [d for d in numeric if d in longest]
     combos = _combinations(dataset, categories)
     per_variable = 1 if len(numeric) == 1 else len(combos)
     n = len(variables) * per_variable

@@ -129,8 +129,9 @@ PLOTTED = ("criterion", "peak_rod_force", "phi_deviation_rms", "residual_amplitu
     help=f"Variable to draw (repeatable) [default: {', '.join(PLOTTED)}].",
 )
 def plot(directory, out, variables):
-    """Draw a sweep's criteria against its swept parameters (curves for one parameter,
-    heatmaps for two; further parameters give one curve per value)."""
+    """Draw a sweep's criteria against its swept parameters (curves for one numeric
+    parameter, heatmaps for two; a categorical parameter such as --ends or --n-control, or a
+    further numeric one, gives one curve or panel per value)."""
     try:
         from .._io.dataset import load_sweep
         from .._io.plotting import figure_png

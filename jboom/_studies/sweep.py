@@ -59,6 +59,10 @@ __all__ = ["Group", "SweepConfig", "run_sweep", "sweep_config_from_mapping"]
 #: A grid of more points than this is refused unless the runner's `force` is set.
 MAX_POINTS = 10**6
 
+#: The memory of the process itself in `SweepConfig.memory_estimate`: JAX, XLA and the
+#: compiled programs.
+RUNTIME_BYTES = 10**9
+
 
 def _sweep_defaults() -> dict:
     """The options whose default differs in a sweep (e.g. `n_save`: no trajectories)."""
@@ -445,7 +449,8 @@ class SweepConfig:
         (per lane, the frame response's step buffers, the criterion's simulation with its
         sensitivities over the control points, the optimizer's curvature and the saved
         trajectories) plus every point's results, held about three times over (the chunk
-        files, the assembled fields, the dataset)."""
+        files, the assembled fields, the dataset), plus `RUNTIME_BYTES` for JAX and the
+        compiled programs."""
         from .batch import FrameSettings
 
         lanes = min(self.runner["chunk_size"], self.n_points)
@@ -465,7 +470,7 @@ class SweepConfig:
             per_lane = 40 * int(np.max(steps)) + 10 * n_grid + 4 * n * n + simulated + 4 * n_save
             chunk = max(chunk, 8 * min(lanes, group.index.size) * per_lane)
         results = 3 * 8 * self.n_points * (widest + 3 * n_save + 24)
-        return chunk + results
+        return RUNTIME_BYTES + chunk + results
 
     def _check_memory(self) -> None:
         available = _machine_memory()

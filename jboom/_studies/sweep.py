@@ -113,14 +113,6 @@ class Group:
     index: np.ndarray
     problem: Problem
 
-    def describe(self) -> str:
-        """The group's values in words, e.g. `"ends=smooth, n_control=40"` (`""` for none)."""
-        return ", ".join(f"{k}={_attribute_text(v)}" for k, v in self.values.items())
-
-
-def _attribute_text(value) -> str:
-    return str(value).lower() if isinstance(value, bool) else str(value)
-
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:

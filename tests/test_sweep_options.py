@@ -8,6 +8,7 @@ problem (an independent, unbatched solve) to 1e-9 relative in its criterion."""
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from click.testing import CliRunner
 import jboom
 from jboom._io.dataset import build_dataset, load_sweep
 from jboom._io.sweep_plot import categorical_dims, sweep_figure
+from jboom._problems.schema import load_config_file
 from jboom._studies.batch import PointResult
 from jboom._studies.grid import parse_values
 from jboom._studies.status import PointStatus
@@ -335,3 +337,12 @@ def test_a_residual_weight_axis_equals_jboom_optimize(tmp_path):
         _assert_equals_single(ds, {"weight_residual": weight}, run)
     residual = ds["residual_amplitude"].values
     assert residual[1] < residual[0] and math.isfinite(residual[1])
+
+
+def test_the_comprehensive_study_config_is_one_group_over_delta_c_and_the_residual_weight():
+    path = Path(__file__).resolve().parents[1] / "experiments" / "configs" / "comprehensive.toml"
+    config = SweepConfig.from_mapping(load_config_file(path))
+    assert [a.name for a in config.axes] == ["rate_weight", "stiffness", "weight_residual"]
+    assert config.shape == (6, 5, 2) and len(config.groups) == 1
+    assert (config.problem.ends, config.problem.frame_start) == ("smooth", "equilibrium")
+    assert config.criterion().simulated_terms == ("residual",)

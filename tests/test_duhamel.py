@@ -14,6 +14,7 @@ from jboom._criteria.constraints import residual_constraint
 from jboom._problems.zero_residual import frame_end_forward
 from jboom._simulation.duhamel import frame_end_duhamel, panels_for
 from jboom._simulation.frame import frame_initial_angle
+from jboom.reference.frame import frame_reference
 
 A0, AT = np.deg2rad(45.0), np.deg2rad(85.0)
 
@@ -200,8 +201,6 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
     """`solve_batch` of torque + residual with the Duhamel end state over three stiffness
     values: every lane converges, and its criterion $S\\sqrt{(M_{rms}/S)^2 +
     (A_{res}/d)^2}$ agrees with scipy's DOP853 evaluation of its own optimum to 1e-9."""
-    from scipy_frame import reference
-
     from jboom._studies.batch import FrameSettings, broadcast_batch, solve_batch
 
     stiffness = np.array([2e5, 5e5, 1.2e6])
@@ -223,7 +222,7 @@ def test_vmapped_sweep_with_duhamel_matches_the_scipy_reference():
     s = float(jboom.BoomParameters().static_moment)
     for i, c in enumerate(stiffness):
         motion = jboom.BoomMotion(jnp.asarray(batched.coefficients[i]), 1.0, space.degree)
-        ref = reference(motion, c, "zero")
+        ref = frame_reference(motion, c, "zero", ("rms_torque", "residual_amplitude"))
         d = s / (4.0 * c)
         expected = s * np.hypot(ref["rms_torque"] / s, ref["residual_amplitude"] / d)
         assert float(batched.criterion[i]) == pytest.approx(expected, rel=1e-9)

@@ -10,11 +10,11 @@ import equinox as eqx
 import jax
 import numpy as np
 import pytest
-from scipy_frame import reference
 
 import jboom
 import jboom._problems.boom as optimize_module
 from jboom._problems.gauss_newton import residual_gauss_newton, residual_only
+from jboom.reference.frame import frame_reference
 
 SPACE = jboom.SplineSpace(n_control=10)
 STIFFNESS = 5e5
@@ -92,7 +92,7 @@ def _scipy_loss(free):
     """The loss from the scipy reference: $(M_{rms}/S)^2 + (A_{res}/d)^2$, $d = S/(c l_2^2)$."""
     man = jboom.Manoeuvre()
     motion = SPACE.motion(np.asarray(free), man)
-    ref = reference(motion, STIFFNESS, "zero")
+    ref = frame_reference(motion, STIFFNESS, "zero", ("rms_torque", "residual_amplitude"))
     S = float(jboom.BoomParameters().static_moment)
     d = S / (STIFFNESS * 2.0**2)
     return (ref["rms_torque"] / S) ** 2 + (ref["residual_amplitude"] / d) ** 2

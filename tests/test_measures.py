@@ -6,9 +6,9 @@ import math
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy_frame import A0, A1, A2, AT, dense, extremes, mean, turning_values
 
 import jboom
+from jboom.reference.frame import A0, AT, frame_reference
 
 PAPER = jboom.BoomParameters()
 SPACE = jboom.SplineSpace(n_control=14)
@@ -24,50 +24,7 @@ def _motion(T):
 
 
 def _expected(motion, frame_start):
-    d = dense(motion, 5e5, frame_start)
-    T = d.T
-
-    def length(q):
-        return np.sqrt(A1**2 + A2**2 - 2 * A1 * A2 * np.cos(q))
-
-    alpha = extremes(d.alpha, lambda t: d.alpha(t, 1), T)
-    phi = extremes(d.phi, d.phi_dot, T)
-    psi = extremes(d.psi, lambda t: d.alpha(t, 1) - d.phi_dot(t), T)
-    torque = extremes(d.torque, d.torque_rate, T)
-    rate = extremes(d.torque_rate, None, T)
-    force = extremes(d.rod_force, None, T)
-    deflection = extremes(d.deflection, None, T)
-    forward = np.sign(d.psi(T) - d.psi(0.0)) * turning_values(
-        d.psi, lambda t: d.alpha(t, 1) - d.phi_dot(t), T
-    )
-    phi_t, phi_dot_t = d.end
-    return {
-        "rms_torque": math.sqrt(mean(lambda t: d.torque(t) ** 2, T)),
-        "peak_torque": max(-torque[0], torque[1]),
-        "torque_min": torque[0],
-        "torque_max": torque[1],
-        "rms_torque_rate": math.sqrt(mean(lambda t: d.torque_rate(t) ** 2, T)),
-        "peak_torque_rate": max(-rate[0], rate[1]),
-        "overshoot": max(alpha[1] - AT, A0 - alpha[0], 0.0),
-        "deflection_rms": math.sqrt(mean(lambda t: d.deflection(t) ** 2, T)),
-        "deflection_max": max(-deflection[0], deflection[1]),
-        "residual_amplitude": math.hypot(phi_t - d.phi_eq(AT), phi_dot_t / d.omega),
-        "sin_psi_min": min(math.sin(psi[0]), math.sin(psi[1])),  # psi stays in (0, pi)
-        "length_min": length(psi[0]),
-        "length_max": length(psi[1]),
-        "rod_force_min": force[0],
-        "rod_force_max": force[1],
-        "peak_rod_force": max(-force[0], force[1]),
-        "rms_rod_force": math.sqrt(mean(lambda t: d.rod_force(t) ** 2, T)),
-        # angles (rad): to 1e-4 deg
-        "alpha_min": alpha[0],
-        "alpha_max": alpha[1],
-        "phi_min": phi[0],
-        "phi_max": phi[1],
-        "psi_min": psi[0],
-        "psi_max": psi[1],
-        "psi_reversal": float(np.max(np.maximum.accumulate(forward) - forward)),
-    }
+    return frame_reference(motion, 5e5, frame_start)
 
 
 ANGLES = (

@@ -14,15 +14,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy_frame import reference as _reference
 
 import jboom
 from jboom._studies.robust import with_stiffness
+from jboom.reference.frame import frame_reference
 
 ROOT = Path(__file__).resolve().parent.parent
 A0, AT = math.radians(45.0), math.radians(85.0)
 SPACE = jboom.SplineSpace(n_control=10)
 MANOEUVRE = jboom.Manoeuvre(A0, AT, 1.0)
+#: the measures that `open_loop_response` reports
+OPEN_LOOP = (
+    "rms_torque",
+    "deflection_rms",
+    "deflection_max",
+    "residual_amplitude",
+    "peak_rod_force",
+    "phi_min",
+)
 SAMPLE = np.array([1e4, 3e4, 1e5])
 FIXED = jboom.SimulationSettings(
     fixed_steps=jboom.fixed_steps_for(jboom.BoomParameters(stiffness=SAMPLE.max()), 1.0)
@@ -100,7 +109,7 @@ def test_open_loop_response_matches_scipy(frame_start):
     assert np.all(np.asarray(got.succeeded))
     np.testing.assert_array_equal(np.asarray(got.stiffness), stiffness)
     for i, c in enumerate(stiffness):
-        expected = _reference(motion, c, frame_start)
+        expected = frame_reference(motion, c, frame_start, OPEN_LOOP)
         for name, value in expected.items():
             assert float(getattr(got, name)[i]) == pytest.approx(value, rel=1e-8), (name, c)
 

@@ -13,10 +13,10 @@ import equinox as eqx
 import jax
 import numpy as np
 import pytest
-from scipy_frame import reference
 
 import jboom
 from jboom._studies.batch import FrameSettings, broadcast_batch, solve_batch, solve_point
+from jboom.reference.frame import frame_reference
 
 pytestmark = pytest.mark.slow  # each compiled program takes about a minute on this CPU
 
@@ -67,7 +67,7 @@ def _scipy_criterion(coefficients, stiffness):
     (its residual term is $A_{res}$ over the scale $S/K$, $K = c l_2^2$), and $A_{res}$, from
     the scipy reference."""
     motion = jboom.BoomMotion(np.asarray(coefficients), 1.0, SPACE.degree)  # a container
-    ref = reference(motion, stiffness, "zero")
+    ref = frame_reference(motion, stiffness, "zero", ("rms_torque", "residual_amplitude"))
     K = stiffness * 2.0**2
     residual = ref["residual_amplitude"]
     return math.hypot(ref["rms_torque"], K * residual), residual

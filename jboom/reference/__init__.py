@@ -6,6 +6,10 @@ validation and the experiments compare jboom's optima against.
   sixth-order equation of the comprehensive criterion; their right-hand sides
   `euler_poisson_fourth_derivative`, `torque_rate_sixth_derivative`, and the paper's constants
   `paper_inertia_and_static_moment`.
+- scipy (`solve_ivp`), the frame: `solve_frame_ivp`, DOP853's dense solution of (2b) driven by a
+  B-spline motion's torque (the paper's values, any base stiffness), and `frame_reference`,
+  its measures under `jboom.measure`'s names, with extremes of the continuous solution
+  (`continuous_extremes`, `turning_values`).
 - CasADi + IPOPT (the optional extra `compare`): `solve_transcription` and
   `refine_transcription`, cylinder mode by Hermite-Simpson collocation (with a grid-refinement
   study); `CasadiSweep`, the boom-mode B-spline problem of `jboom.solve_batch` (RMS torque and
@@ -34,6 +38,10 @@ _EXPORTS = {
     "frame_equilibrium": "transcription",
     "refine_transcription": "transcription",
     "solve_transcription": "transcription",
+    "continuous_extremes": "frame",
+    "frame_reference": "frame",
+    "solve_frame_ivp": "frame",
+    "turning_values": "frame",
     "CasadiPoint": "casadi_sweep",
     "CasadiSweep": "casadi_sweep",
 }
@@ -52,6 +60,10 @@ if TYPE_CHECKING:
     from .bvp import torque_rate_sixth_derivative as torque_rate_sixth_derivative
     from .casadi_sweep import CasadiPoint as CasadiPoint
     from .casadi_sweep import CasadiSweep as CasadiSweep
+    from .frame import continuous_extremes as continuous_extremes
+    from .frame import frame_reference as frame_reference
+    from .frame import solve_frame_ivp as solve_frame_ivp
+    from .frame import turning_values as turning_values
     from .transcription import Refinement as Refinement
     from .transcription import TranscriptionResult as TranscriptionResult
     from .transcription import frame_equilibrium as frame_equilibrium

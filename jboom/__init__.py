@@ -108,6 +108,10 @@ _EXPORTS = {
     "solve_point": "_studies.batch",
     "SweepConfig": "_studies.sweep",
     "run_sweep": "_studies.sweep",
+    "VALIDATION_CHECKS": "_studies.validation",
+    "ValidationReport": "_studies.validation",
+    "ValidationRow": "_studies.validation",
+    "validate": "_studies.validation",
     "load_sweep": "_io.dataset",
     "END_CONDITIONS": "_motion.trajectory",
     "BoomMotion": "_motion.trajectory",
@@ -215,3 +219,7 @@ if TYPE_CHECKING:
     from ._studies.robust import open_loop_response as open_loop_response
     from ._studies.sweep import SweepConfig as SweepConfig
     from ._studies.sweep import run_sweep as run_sweep
+    from ._studies.validation import VALIDATION_CHECKS as VALIDATION_CHECKS
+    from ._studies.validation import ValidationReport as ValidationReport
+    from ._studies.validation import ValidationRow as ValidationRow
+    from ._studies.validation import validate as validate

@@ -171,6 +171,9 @@ class CheckRegistry:
     def __len__(self) -> int:
         return len(self._checks)
 
+    def __repr__(self) -> str:
+        return f"CheckRegistry({', '.join(self._checks)})"
+
     def select(self, *, quick: bool = False, names: Sequence[str] | None = None) -> list[Check]:
         """The checks `names` (in that order), else all of them, or the quick ones."""
         if names:
@@ -267,7 +270,7 @@ def validate(
     *,
     quick: bool = False,
     names: Sequence[str] | None = None,
-    checks: CheckRegistry = VALIDATION_CHECKS,
+    checks: CheckRegistry | None = None,
     progress: Callable[[CheckOutcome, int, int], None] | None = None,
 ) -> ValidationReport:
     """Run jboom's validation checks against their independent references.
@@ -276,7 +279,7 @@ def validate(
 
     - `quick`: only the quick subset (well under a minute); default: every check.
     - `names`: the checks to run, by name (overrides `quick`).
-    - `checks`: the registry to draw them from (default `VALIDATION_CHECKS`).
+    - `checks`: the `CheckRegistry` to draw them from (default `VALIDATION_CHECKS`).
     - `progress`: called after each check with its outcome, its index (from 1) and the number
       of checks.
 
@@ -291,7 +294,8 @@ def validate(
             "validate needs float64, and jax_enable_x64 is off: call "
             "jax.config.update('jax_enable_x64', True) first."
         )
-    selected = checks.select(quick=quick, names=names)
+    registry = VALIDATION_CHECKS if checks is None else checks
+    selected = registry.select(quick=quick, names=names)
     outcomes = []
     for index, check in enumerate(selected, 1):
         outcome = run_check(check)

@@ -5,7 +5,8 @@ in 1 s, RMS torque criterion) and writes arrays, configuration, provenance and f
 output folder. Errors in the input give a message naming the value and a non-zero exit status,
 and nothing is written. The output folder is checked before anything is computed
 (`jboom._io.folders`): a folder holding anything but a `jboom optimize` result is refused
-unless `--overwrite` is given.
+unless `--overwrite` is given. `jboom sweep` and `jboom plot` are in `sweep.py`, `jboom validate`
+in `validate.py`.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from ._common import (
     schema_options,
 )
 from .sweep import plot, sweep
+from .validate import validate
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "show_default": True})
@@ -114,6 +116,7 @@ def optimize(config_file, out, overwrite, as_json, no_plots, **options):
 
 main.add_command(sweep)
 main.add_command(plot)
+main.add_command(validate)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -73,3 +73,36 @@ def test_benchmark_compile_smoke(tmp_path):
         ("residual", "solve_motion"),
     ]
     assert all(r["compile_seconds"] > 0 and r["run_seconds"] > 0 for r in report["rows"])
+
+
+@pytest.mark.slow
+def test_convergence_study_smoke(tmp_path):
+    """experiments/convergence_study.py in SMOKE mode: errors fall with n for every criterion,
+    the spline optima lie above their references, and the figure is written."""
+    out = tmp_path / "convergence"
+    _run("convergence_study.py", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "convergence.json").read_text())
+    assert [row["label"].split(",")[0] for row in report["series"]] == [
+        "RMS torque",
+        "RMS torque",
+        "torque rate",
+        "torque + residual",
+    ]
+    for row in report["series"]:
+        errors = row["criterion_error"]
+        assert all(e > -1e-12 for e in errors), row["label"]
+        assert errors[0] > errors[-1] and row["criterion_order"] > 1, row["label"]
+        assert row["peak_torque_error"][0] > row["peak_torque_error"][-1], row["label"]
+    assert (out / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow  # the quick validation, about 40 s on two cores
+def test_validation_table_quick(tmp_path):
+    out = tmp_path / "validation"
+    _run("validation_table.py", "--quick", "--out", str(out), tmp_path=tmp_path)
+    report = json.loads((out / "validation.json").read_text())
+    assert report["passed"] and report["quick"] and report["rows"]
+    table = (out / "table.md").read_text()
+    assert table.startswith("<!-- validation:begin -->") and table.count("| pass |") == len(
+        report["rows"]
+    )

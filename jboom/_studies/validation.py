@@ -265,6 +265,14 @@ class ValidationReport:
             "rows": [row.to_dict() for row in self.rows],
         }
 
+    def table(self) -> str:
+        """The report as a fixed-width text table (`text_table`)."""
+        return text_table(self)
+
+    def markdown(self) -> str:
+        """The report as a markdown table (`markdown_table`)."""
+        return markdown_table(self)
+
 
 def validate(
     *,

@@ -39,7 +39,7 @@ def validate(quick, as_json, names, list_checks):
     and print a table; exit with status 1 if any check fails (docs/validation.md)."""
     try:
         configure_jax(quick_compile=True)  # its programs run a few times each
-        from .._studies.validation import VALIDATION_CHECKS, text_table
+        from .._studies.validation import VALIDATION_CHECKS
         from .._studies.validation import validate as run_validation
 
         if list_checks:
@@ -67,6 +67,6 @@ def validate(quick, as_json, names, list_checks):
     if as_json:
         click.echo(json.dumps(report.to_dict()))
     else:
-        click.echo(text_table(report))
+        click.echo(report.table())
     if not report.passed:
         sys.exit(FAILED_EXIT)

@@ -1,5 +1,5 @@
 r"""The validation checks of `jboom validate`, registered in `VALIDATION_CHECKS`
-(`jboom._studies.validation`).
+(`_studies.validation`).
 
 Each compares jboom with an independent reference at the settings and tolerances of the test
 suite's comparison of the same quantity:
@@ -10,8 +10,8 @@ suite's comparison of the same quantity:
 - **Torque-rate optimum** $C_\delta$ against `solve_bvp` on the sixth-order equation (EP6):
   degree 6, 30 control points, the criterion at most 1e-6 above the optimum, $\alpha(t)$ to
   1e-5 rad, its RMS torque and RMS torque rate to 1e-5 and 1e-4.
-- **Frame** against DOP853 at rtol 1e-12 (`jboom.reference.frame`): $\varphi(t)$ and
-  $\dot\varphi(t)$ on 201 points to 1e-6 of their peaks; `jboom.measure`'s extremes of the
+- **Frame** against DOP853 at rtol 1e-12 (`reference.frame`): $\varphi(t)$ and
+  $\dot\varphi(t)$ on 201 points to 1e-6 of their peaks; `measure`'s extremes of the
   continuous solution to 1e-4 deg and its other measures to 1e-6; the criteria's frame terms
   to 1e-8.
 - **Gradients** against central finite differences: of the RMS torque over the control points
@@ -27,20 +27,22 @@ import math
 
 import numpy as np
 
+from .._criteria.criteria import TERMS, RMSTorque, TorqueRate, WeightedCriterion, criterion_terms
+from .._model.dynamics import boom_torque
+from .._model.parameters import BoomParameters
+from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
+from .._problems.boom import optimize_motion, solve_motion
+from .._problems.cylinder import evaluate_cylinder_motion, optimize_cylinder_motion
+from .._simulation.frame import SimulationSettings, check_simulation, fixed_steps_for, simulate
+from .._simulation.measures import measure, save_points_for
 from .validation import VALIDATION_CHECKS, ValidationRow, compare
 
 #: the paper's manoeuvre (deg)
 _START_DEG, _END_DEG = 45.0, 85.0
 
 
-def _jboom():
-    import jboom
-
-    return jboom
-
-
 def _manoeuvre(duration, start=_START_DEG, end=_END_DEG):
-    return _jboom().Manoeuvre(math.radians(start), math.radians(end), duration)
+    return Manoeuvre(math.radians(start), math.radians(end), duration)
 
 
 def _history(quantity, case, unit, got, expected, tolerance, *, measure="scaled", scale=None):
@@ -74,10 +76,9 @@ _RMS_QUICK = tuple(RMS_CASES)[:3]
 def _rms_rows(label, overrides, a0_deg, a1_deg, duration, n_control=40):
     from ..reference.bvp import solve_rms_torque_bvp
 
-    jboom = _jboom()
-    params = jboom.BoomParameters(**overrides)
+    params = BoomParameters(**overrides)
     manoeuvre = _manoeuvre(duration, a0_deg, a1_deg)
-    result = jboom.optimize_motion(params, manoeuvre, jboom.SplineSpace(n_control=n_control))
+    result = optimize_motion(params, manoeuvre, SplineSpace(n_control=n_control))
     reference = solve_rms_torque_bvp(
         inertia=float(params.driven_inertia),
         static_moment=float(params.static_moment),
@@ -89,7 +90,7 @@ def _rms_rows(label, overrides, a0_deg, a1_deg, duration, n_control=40):
     case = f"{label}, n={n_control}"
     t = np.linspace(0.0, duration, 2001)
     alpha = np.asarray(result.motion(t))
-    torque = np.asarray(jboom.boom_torque(params, result.motion(t), result.motion(t, 2)))
+    torque = np.asarray(boom_torque(params, result.motion(t), result.motion(t, 2)))
     return [
         compare("RMS torque", case, result.criterion, reference.rms_torque, 1e-7, unit="N m"),
         _history("alpha(t)", case, "rad", alpha, reference.alpha(t), 1e-5, measure="absolute"),
@@ -125,10 +126,9 @@ def rms_bvp_more() -> list[ValidationRow]:
 def rms_bvp_default() -> list[ValidationRow]:
     from ..reference.bvp import solve_rms_torque_bvp
 
-    jboom = _jboom()
-    params, manoeuvre = jboom.BoomParameters(), _manoeuvre(1.0)
-    space = jboom.SplineSpace()
-    result = jboom.optimize_motion(params, manoeuvre, space)
+    params, manoeuvre = BoomParameters(), _manoeuvre(1.0)
+    space = SplineSpace()
+    result = optimize_motion(params, manoeuvre, space)
     reference = solve_rms_torque_bvp(
         inertia=float(params.driven_inertia),
         static_moment=float(params.static_moment),
@@ -171,13 +171,11 @@ _RATE_QUICK = RATE_CASES[:2]
 
 
 def _rate_rows(duration, delta, ends):
-    from .._criteria.criteria import WeightedCriterion
     from ..reference.bvp import solve_torque_rate_bvp
 
-    jboom = _jboom()
-    params, manoeuvre = jboom.BoomParameters(), _manoeuvre(duration)
-    space = jboom.SplineSpace(n_control=30, degree=6, ends=ends)
-    result = jboom.optimize_motion(params, manoeuvre, space, jboom.TorqueRate(delta))
+    params, manoeuvre = BoomParameters(), _manoeuvre(duration)
+    space = SplineSpace(n_control=30, degree=6, ends=ends)
+    result = optimize_motion(params, manoeuvre, space, TorqueRate(delta))
     reference = solve_torque_rate_bvp(
         inertia=float(params.driven_inertia),
         static_moment=float(params.static_moment),
@@ -228,8 +226,7 @@ def torque_rate_bvp_more() -> list[ValidationRow]:
 def _test_motion(kind: str, duration: float):
     """The test suite's motions of 12 control points: the quintic, or one of random interior
     control points (`"random7"`, seed 7)."""
-    jboom = _jboom()
-    space = jboom.SplineSpace(n_control=12)
+    space = SplineSpace(n_control=12)
     manoeuvre = _manoeuvre(duration)
     a0, a1 = float(manoeuvre.alpha_start), float(manoeuvre.alpha_end)
     if kind == "quintic":
@@ -243,8 +240,7 @@ def _test_motion(kind: str, duration: float):
 
 def _wiggled_motion(duration: float):
     """A motion of 14 control points that overshoots its end and reverses a little."""
-    jboom = _jboom()
-    space = jboom.SplineSpace(n_control=14)
+    space = SplineSpace(n_control=14)
     manoeuvre = _manoeuvre(duration)
     free = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
     return space.motion(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)), manoeuvre)
@@ -264,10 +260,9 @@ FRAME_CASES = (
 def _frame_rows(kind, duration, frame_start):
     from ..reference.frame import solve_frame_ivp
 
-    jboom = _jboom()
     motion = _test_motion(kind, duration)
-    sim = jboom.simulate(jboom.BoomParameters(), motion, frame_start=frame_start, n_save=201)
-    jboom.check_simulation(sim)
+    sim = simulate(BoomParameters(), motion, frame_start=frame_start, n_save=201)
+    check_simulation(sim)
     reference = solve_frame_ivp(motion, 5e5, frame_start)
     ts = np.asarray(sim.t)
     case = f"{kind} motion, T={duration:g} s, frame from {frame_start}, 201 points"
@@ -318,14 +313,13 @@ _UNITS = {
 def _measure_rows(duration, frame_start):
     from ..reference.frame import frame_reference
 
-    jboom = _jboom()
-    params = jboom.BoomParameters()
+    params = BoomParameters()
     motion = _wiggled_motion(duration)
-    sim = jboom.simulate(
-        params, motion, frame_start=frame_start, n_save=jboom.save_points_for(params, duration)
+    sim = simulate(
+        params, motion, frame_start=frame_start, n_save=save_points_for(params, duration)
     )
-    jboom.check_simulation(sim)
-    got = jboom.measure(params, motion, sim.t, sim.phi, sim.phi_dot)
+    check_simulation(sim)
+    got = measure(params, motion, sim.t, sim.phi, sim.phi_dot)
     expected = frame_reference(motion, 5e5, frame_start, MEASURED_ANGLES + MEASURED_VALUES)
     case = f"overshooting motion, T={duration:g} s, frame from {frame_start}"
     rows = [
@@ -342,15 +336,13 @@ def _measure_rows(duration, frame_start):
 
 
 @VALIDATION_CHECKS.register(
-    "measures-ivp", "jboom.measure (continuous extremes) against solve_ivp + brentq", quick=True
+    "measures-ivp", "measure (continuous extremes) against solve_ivp + brentq", quick=True
 )
 def measures_ivp() -> list[ValidationRow]:
     return _measure_rows(1.0, "zero")
 
 
-@VALIDATION_CHECKS.register(
-    "measures-ivp-more", "jboom.measure against solve_ivp + brentq: more cases"
-)
+@VALIDATION_CHECKS.register("measures-ivp-more", "measure against solve_ivp + brentq: more cases")
 def measures_ivp_more() -> list[ValidationRow]:
     cases = ((1.0, "equilibrium"), (3.0, "zero"), (3.0, "equilibrium"))
     return [row for case in cases for row in _measure_rows(*case)]
@@ -362,12 +354,10 @@ def measures_ivp_more() -> list[ValidationRow]:
 def frame_terms_ivp() -> list[ValidationRow]:
     import equinox as eqx
 
-    from .._criteria.criteria import criterion_terms
     from ..reference.frame import frame_reference
 
-    jboom = _jboom()
-    params = jboom.BoomParameters()
-    space = jboom.SplineSpace(n_control=12)
+    params = BoomParameters()
+    space = SplineSpace(n_control=12)
     manoeuvre = _manoeuvre(1.0)
     free = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
     motion = space.motion(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)), manoeuvre)
@@ -414,16 +404,15 @@ def gradient_rms() -> list[ValidationRow]:
     import jax
     import jax.numpy as jnp
 
-    jboom = _jboom()
-    params = jboom.BoomParameters()
-    space = jboom.SplineSpace(n_control=10)
-    manoeuvre = jboom.Manoeuvre()
+    params = BoomParameters()
+    space = SplineSpace(n_control=10)
+    manoeuvre = Manoeuvre()
     free0 = np.asarray(space.free_part(space.initial_coefficients(0.785, 1.48)))
     free0 = free0 + 0.02 * np.random.default_rng(0).normal(size=free0.size)
 
     @jax.jit
     def rms(free):
-        return jboom.RMSTorque()(params, space.motion(free, manoeuvre))
+        return RMSTorque()(params, space.motion(free, manoeuvre))
 
     gradient = np.asarray(jax.grad(rms)(jnp.asarray(free0)))
     eps = math.sqrt(np.finfo(float).eps)
@@ -442,12 +431,12 @@ def gradient_rms() -> list[ValidationRow]:
 
     @eqx.filter_jit
     def by_field(value, field):
-        base = jboom.BoomParameters(boom_inertia=1600.0) if field == "boom_inertia" else params
+        base = BoomParameters(boom_inertia=1600.0) if field == "boom_inertia" else params
         changed = eqx.tree_at(lambda p: getattr(p, field), base, value)
-        return jboom.RMSTorque()(changed, space.motion(free, manoeuvre))
+        return RMSTorque()(changed, space.motion(free, manoeuvre))
 
     for field in ("payload_mass", "boom_mass", "boom_length", "gravity", "boom_inertia"):
-        base = jboom.BoomParameters(boom_inertia=1600.0) if field == "boom_inertia" else params
+        base = BoomParameters(boom_inertia=1600.0) if field == "boom_inertia" else params
         x0 = float(getattr(base, field))
         value = float(jax.grad(by_field)(jnp.asarray(x0), field))
         fd = _central(lambda v, field=field: float(by_field(jnp.asarray(v), field)), x0, 1e-6 * x0)
@@ -462,16 +451,13 @@ def gradient_frame_terms() -> list[ValidationRow]:
     import jax
     import jax.numpy as jnp
 
-    from .._criteria.criteria import TERMS, WeightedCriterion
-
-    jboom = _jboom()
-    params = jboom.BoomParameters()
-    space = jboom.SplineSpace(n_control=12)
+    params = BoomParameters()
+    space = SplineSpace(n_control=12)
     manoeuvre = _manoeuvre(1.0)
     free = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
     free = np.asarray(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)))
     terms = [name for name, (_, simulated) in TERMS.items() if simulated]
-    fixed = jboom.SimulationSettings(fixed_steps=jboom.fixed_steps_for(params, 1.0))
+    fixed = SimulationSettings(fixed_steps=fixed_steps_for(params, 1.0))
     criterion = WeightedCriterion(dict.fromkeys(terms, 1.0), simulation=fixed)
 
     @jax.jit
@@ -504,14 +490,11 @@ def gradient_optimum() -> list[ValidationRow]:
     import jax
     import jax.numpy as jnp
 
-    from .._problems.boom import solve_motion
-
-    jboom = _jboom()
-    params = jboom.BoomParameters()
-    space = jboom.SplineSpace(n_control=16)
+    params = BoomParameters()
+    space = SplineSpace(n_control=16)
 
     def optimum(duration):
-        return solve_motion(params, jboom.Manoeuvre(0.785, 1.48, duration), space).criterion
+        return solve_motion(params, Manoeuvre(0.785, 1.48, duration), space).criterion
 
     value = float(jax.grad(optimum)(jnp.asarray(1.0)))
     fd = _central(lambda T: float(optimum(jnp.asarray(T))), 1.0, 1e-5)
@@ -527,13 +510,12 @@ def gradient_stiffness() -> list[ValidationRow]:
 
     from ..reference.frame import solve_frame_ivp
 
-    jboom = _jboom()
     motion = _test_motion("quintic", 1.0)
 
     @jax.jit
     def phi_end(stiffness):
-        params = jboom.BoomParameters(stiffness=stiffness)
-        return jboom.simulate(params, motion, frame_start="zero", n_save=201).phi[-1]
+        params = BoomParameters(stiffness=stiffness)
+        return simulate(params, motion, frame_start="zero", n_save=201).phi[-1]
 
     c = 5e5
     value = float(jax.grad(phi_end)(jnp.asarray(c)))
@@ -557,19 +539,18 @@ def cylinder_simulation() -> list[ValidationRow]:
     from .._motion.bspline import design_matrix
     from ..reference.transcription import solve_transcription
 
-    jboom = _jboom()
-    params = jboom.BoomParameters()
+    params = BoomParameters()
     a0, a1 = math.radians(_START_DEG), math.radians(_END_DEG)
     reference = solve_transcription(params, a0, a1, 1.0, 400)
     n = 200
-    space = jboom.SplineSpace(n_control=n)
+    space = SplineSpace(n_control=n)
     basis = design_matrix(reference.t, n, 5)
     psi0, psi1 = reference.psi[0], reference.psi[-1]
     fixed = np.zeros(n)
     fixed[:2], fixed[-2:] = psi0, psi1
     free, *_ = np.linalg.lstsq(basis[:, 2:-2], reference.psi - basis @ fixed, rcond=None)
-    psi = jboom.BoomMotion(space.assemble(free, psi0, psi1), jnp.asarray(1.0), 5)
-    sim = jboom.evaluate_cylinder_motion(psi, params, alpha_end=a1)
+    psi = BoomMotion(space.assemble(free, psi0, psi1), jnp.asarray(1.0), 5)
+    sim = evaluate_cylinder_motion(psi, params, alpha_end=a1)
     d = float(params.static_moment / params.frame_spring_stiffness)
     case = "paper, T=1 s, N=400 fitted by 200 control points"
     return [
@@ -589,15 +570,14 @@ def cylinder_simulation() -> list[ValidationRow]:
 def cylinder_optimum() -> list[ValidationRow]:
     from ..reference.transcription import refine_transcription
 
-    jboom = _jboom()
-    params = jboom.BoomParameters()
+    params = BoomParameters()
     manoeuvre = _manoeuvre(1.0)
     study = refine_transcription(
         params, float(manoeuvre.alpha_start), float(manoeuvre.alpha_end), 1.0, (200, 400, 800)
     )
     if not study.succeeded:
         raise RuntimeError("the transcription's refinement did not succeed")
-    result = jboom.optimize_cylinder_motion(params, manoeuvre, jboom.SplineSpace(n_control=60))
+    result = optimize_cylinder_motion(params, manoeuvre, SplineSpace(n_control=60))
     case = "paper, T=1 s, n=60; N=200, 400, 800 extrapolated"
     return [
         compare("RMS torque", case, result.criterion, study.extrapolated, 1e-5, unit="N m"),

@@ -191,7 +191,9 @@ def figure(rows):
             order = row[key.replace("error", "order")]
             shown = np.where(errors > 0, errors, np.nan)
             ax.loglog(n, shown, marker=marker, label=f"{name} (order {order:.1f})")
-        ax.axhline(1e-6, color="0.6", lw=0.8, ls=":")
+        ax.axhline(1e-6, color="0.6", lw=0.8, ls=":", label="1e-6")
+        ax.axhspan(1e-17, FLOOR, color="0.9", label="below the reference's precision")
+        ax.set_ylim(bottom=1e-16)
         ax.set_xlabel("control points n")
         ax.set_title(f"{row['label']}\nreference: {row['reference']}", fontsize=8)
         ax.grid(True, which="both", alpha=0.3)

@@ -4,6 +4,9 @@ table."""
 
 import json
 import math
+import os
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -78,6 +81,7 @@ def test_a_check_that_raises_fails_and_a_missing_extra_is_skipped(register):
     (row,) = report["rows"]
     assert row["check"] == "test-broken" and not row["passed"]
     assert "RuntimeError: solve_bvp failed" in row["case"]
+    assert row["jboom"] is None and row["error"] is None  # strict JSON: no NaN or Infinity
     skipped = {c["name"]: c["skipped"] for c in report["checks"]}
     assert skipped["test-broken"] is None
     assert "no_such_package_here" in skipped["test-needs"]
@@ -128,3 +132,20 @@ def test_quick_validation_passes_and_reports_json():
     assert len(report["rows"]) >= 30
     for name in quick:
         assert f"] {name}: " in result.stderr  # a progress line per check
+
+
+def test_float32_is_refused():
+    """`jboom.validate` needs float64 and says how to get it (the command line sets it)."""
+    code = (
+        "import jboom\n"
+        "try:\n"
+        "    jboom.validate(names=['rms-bvp'])\n"
+        "except jboom.ParameterError as error:\n"
+        "    print(error)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    assert "jax_enable_x64" in done.stdout and "float64" in done.stdout

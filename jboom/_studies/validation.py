@@ -78,8 +78,12 @@ class ValidationRow:
         return math.isfinite(self.error) and low <= self.error <= self.tolerance
 
     def to_dict(self) -> dict:
-        """The row as JSON-ready data, with `passed`."""
-        return dict(dataclasses.asdict(self), passed=self.passed)
+        """The row as JSON-ready data, with `passed` (a value that is not finite is None)."""
+        data = dataclasses.asdict(self)
+        for key in ("jboom", "reference", "error"):
+            if not math.isfinite(data[key]):
+                data[key] = None
+        return dict(data, passed=self.passed)
 
 
 def compare(

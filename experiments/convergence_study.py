@@ -15,7 +15,8 @@ Criteria and references:
 The criterion's error is (C_n - C)/C; the peak torque's |P_n - P|/P, where P is the largest
 |M(t)| of the continuous torque (`jboom.reference.continuous_extremes` on M and its rate, for
 jboom's spline and for the reference alike). The fitted order p is the least-squares slope of
-log(error) against log(n) over the points above the reference's precision (error > 1e-12).
+log(error) against log(n) over the last four points above the references' precision (error >
+1e-12; for the peak torque, whose errors level off near 1e-9, > 1e-8).
 
 Writes `convergence.json` (every error, the fitted orders), `convergence.png` and `table.md` to
 `--out`; `--docs` copies the first two to docs/figures/ and puts the table into
@@ -56,14 +57,18 @@ SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 PARAMS = jboom.BoomParameters()
 J, S = float(PARAMS.driven_inertia), float(PARAMS.static_moment)
 A0, AT = math.radians(45.0), math.radians(85.0)
-#: the precision of the references: errors below it are not fitted
+#: the precision of the references' criteria: errors below it are not fitted
 FLOOR = 1e-12
+#: the peak-torque errors level off near 1e-9: below this they are not fitted
+PEAK_FLOOR = 1e-8
+#: the order is fitted over the last this many errors above the floor (the asymptotic range)
+FITTED = 4
 #: n of the finer jboom solve that stands in for the frame criterion's reference
-FINE_N = 24 if SMOKE else 120
+FINE_N = 24 if SMOKE else 160
 
 N_RMS = (8, 10, 12) if SMOKE else (6, 8, 10, 12, 16, 20, 24, 32, 40, 48, 64)
 N_RATE = (12, 16, 20) if SMOKE else (12, 16, 20, 24, 32, 40, 48, 64, 80)
-N_FRAME = (10, 12, 16) if SMOKE else (10, 12, 16, 20, 24, 32, 40, 60)
+N_FRAME = (10, 12, 16) if SMOKE else (10, 12, 16, 20, 24, 32, 40, 48, 60, 80)
 
 
 def peak_torque(alpha, duration):
@@ -93,11 +98,12 @@ def _bvp(solution):
     return alpha
 
 
-def fitted_order(n, errors) -> float:
-    """-slope of log(error) over log(n), least squares over the errors above FLOOR."""
+def fitted_order(n, errors, floor=FLOOR) -> float:
+    """-slope of log(error) over log(n), least squares over the last `FITTED` errors above
+    `floor`."""
     n, errors = np.asarray(n, float), np.abs(np.asarray(errors, float))
-    keep = errors > FLOOR
-    if keep.sum() < 2:
+    keep = np.nonzero(errors > floor)[0][-FITTED:]
+    if keep.size < 2:
         return float("nan")
     slope = np.polyfit(np.log(n[keep]), np.log(errors[keep]), 1)[0]
     return float(-slope)
@@ -122,7 +128,7 @@ def series(label, reference_label, duration, n_values, solve, reference_value, r
         "criterion_error": criterion,
         "peak_torque_error": peak,
         "criterion_order": fitted_order(n_values, criterion),
-        "peak_torque_order": fitted_order(n_values, peak),
+        "peak_torque_order": fitted_order(n_values, peak, PEAK_FLOOR),
         "reference_criterion": reference_value,
         "reference_peak_torque": reference_peak,
     }
@@ -182,8 +188,8 @@ def frame_series(duration=1.0):
 
 def figure(rows):
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(rows), figsize=(4.2 * len(rows), 4.0), squeeze=False)
-    for ax, row in zip(axes[0], rows, strict=True):
+    fig, axes = plt.subplots(2, 2, figsize=(9.0, 7.5), squeeze=False)
+    for ax, row in zip(axes.ravel(), rows, strict=True):
         n = np.asarray(row["n_control"], float)
         for key, marker, name in (("criterion_error", "o", "criterion"),
                                   ("peak_torque_error", "s", "peak torque")):  # fmt: skip
@@ -195,10 +201,12 @@ def figure(rows):
         ax.axhspan(1e-17, FLOOR, color="0.9", label="below the reference's precision")
         ax.set_ylim(bottom=1e-16)
         ax.set_xlabel("control points n")
+        ax.set_ylabel("relative error")
+        ax.set_xticks(n[:: max(1, n.size // 6)], [f"{v:g}" for v in n[:: max(1, n.size // 6)]])
+        ax.minorticks_off()
         ax.set_title(f"{row['label']}\nreference: {row['reference']}", fontsize=8)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    axes[0, 0].set_ylabel("relative error")
     fig.tight_layout()
     return fig
 

@@ -17,9 +17,9 @@ tolerance. The error is measured in one of four ways (`ValidationRow.measure`):
   ones) by at most the tolerance, and below it by no more than round-off.
 
 The settings and tolerances are those of the test suite's comparisons of the same quantities.
-`quick` checks form a subset that runs in well under a minute; the others run in the full
-validation. A check that needs an optional package (`requires`) is skipped with a note when
-it is missing. The registry `VALIDATION_CHECKS` takes further checks (`register`).
+`quick` checks form a subset that runs in under a minute on two cores; the others run in the
+full validation. A check that needs an optional package (`requires`) is skipped with a note
+when it is missing. The registry `VALIDATION_CHECKS` takes further checks (`register`).
 """
 
 from __future__ import annotations
@@ -289,7 +289,7 @@ def validate(
 
     **Arguments:**
 
-    - `quick`: only the quick subset (well under a minute); default: every check.
+    - `quick`: only the quick subset (under a minute on two cores); default: every check.
     - `names`: the checks to run, by name (overrides `quick`).
     - `checks`: the `CheckRegistry` to draw them from (default `VALIDATION_CHECKS`).
     - `progress`: called after each check with its outcome, its index (from 1) and the number

@@ -3,7 +3,9 @@
 `measure` computes from a motion $\\alpha(t)$ (boom mode) and the frame's solution saved on a
 time grid, $(t_i, \\varphi_i, \\dot\\varphi_i)$, everything the summaries, comparison tables
 and studies report: the extremes of $\\alpha$, $\\varphi$, $\\psi = \\alpha - \\varphi$ (1),
-$M$ (eq. 4), $\\dot M$, $F_1$ (3), the cylinder length $L$ and $\\sin\\psi$, the RMS values of
+$M$ (eq. 4), $\\dot M$, $F_1$ (3), the cylinder's stroke speed
+$\\dot L = a_1 a_2 \\sin\\psi\\,\\dot\\psi / L$ and power $M\\dot\\psi = F_1 \\dot L$, the
+cylinder length $L$ and $\\sin\\psi$, the RMS values of
 $M$, $\\dot M$, $F_1$ and of the deflection $\\varphi - \\varphi_{eq}(\\alpha)$, the residual
 amplitude $A_{res}$, the overshoot of $\\alpha$ and the reversal of $\\psi$.
 
@@ -56,7 +58,14 @@ from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion
 from .frame import check_simulation, fixed_steps_for, simulate
 
-__all__ = ["Measures", "measure", "motion_measures", "save_points_for"]
+__all__ = [
+    "DenseSamples",
+    "Measures",
+    "dense_samples",
+    "measure",
+    "motion_measures",
+    "save_points_for",
+]
 
 #: Where a step's end values are taken, as a fraction of the step inside it (one-sided limits).
 _INSIDE = 1e-11
@@ -85,7 +94,9 @@ class Measures(eqx.Module):
       \\psi(0))$ (0 when $\\psi$ never moves backwards); `sin_psi_min` $\\min\\sin\\psi$ (the
       cylinder's lever, eq. 3).
     - Cylinder: `length_min`, `length_max` (m); rod force (eq. 3, N): `rod_force_min`,
-      `rod_force_max`, `peak_rod_force` $\\max|F_1|$, `rms_rod_force`.
+      `rod_force_max`, `peak_rod_force` $\\max|F_1|$, `rms_rod_force`; `peak_stroke_speed`
+      $\\max|\\dot L|$ (m/s); `peak_power` $\\max|M\\dot\\psi| = \\max|F_1\\dot L|$ (W, the
+      same for every mounting: virtual work).
     """
 
     rms_torque: jax.Array
@@ -112,6 +123,8 @@ class Measures(eqx.Module):
     rod_force_max: jax.Array
     peak_rod_force: jax.Array
     rms_rod_force: jax.Array
+    peak_stroke_speed: jax.Array
+    peak_power: jax.Array
 
 
 def save_points_for(params: BoomParameters, duration, points_per_period: int = 20) -> int:
@@ -169,10 +182,12 @@ def _polynomial(coefficients, s, derivative: int):
 
 class _State(eqx.Module):
     """The solution and the motion at times $t = t_i + s h_i$ (any shape, steps on the last
-    axis): $\\varphi, \\dot\\varphi$ of the interpolant and $\\alpha, \\dots, \\alpha^{(4)}$."""
+    axis): $\\varphi, \\dot\\varphi, \\ddot\\varphi$ of the interpolant and
+    $\\alpha, \\dots, \\alpha^{(4)}$."""
 
     phi: jax.Array
     phi_dot: jax.Array
+    phi_ddot: jax.Array
     alpha: list
 
 
@@ -180,6 +195,7 @@ def _state(derivatives, t0, h, coefficients, s) -> _State:
     return _State(
         phi=_polynomial(coefficients, s, 0),
         phi_dot=_polynomial(coefficients, s, 1) / h,
+        phi_ddot=_polynomial(coefficients, s, 2) / h**2,
         alpha=derivatives(t0 + s * h, 5),
     )
 
@@ -220,6 +236,26 @@ def _rod_force(params, x: _State):
     return torque * g, rate * g + torque * g_slope * psi_dot
 
 
+def _stroke_speed(params, x: _State):
+    """$\\dot L = a_1 a_2 \\sin\\psi\\,\\dot\\psi / L$ and its rate
+    $\\ddot L = (a_1 a_2 (\\cos\\psi\\,\\dot\\psi^2 + \\sin\\psi\\,\\ddot\\psi) - \\dot L^2)/L$."""
+    psi, psi_dot = _psi(params, x)
+    psi_ddot = x.alpha[2] - x.phi_ddot
+    product = params.boom_mount * params.frame_mount
+    length = cylinder_length(params, psi)
+    speed = product * jnp.sin(psi) * psi_dot / length
+    accel = product * (jnp.cos(psi) * psi_dot**2 + jnp.sin(psi) * psi_ddot) / length
+    return speed, accel - speed**2 / length
+
+
+def _power(params, x: _State):
+    """The cylinder's power $M\\dot\\psi$ ($= F_1\\dot L$ by (3)) and its rate
+    $\\dot M\\dot\\psi + M\\ddot\\psi$."""
+    torque, rate = _torque(params, x)
+    _, psi_dot = _psi(params, x)
+    return torque * psi_dot, rate * psi_dot + torque * (x.alpha[2] - x.phi_ddot)
+
+
 def _deflection(params, x: _State):
     """$\\varphi - \\varphi_{eq}(\\alpha)$ and its rate, with
     $\\varphi_{eq}'(\\alpha) = S\\sin\\alpha/(c l_2^2 - m_2 g\\,\\mathrm{arm}\\sin\\varphi_{eq})$
@@ -239,6 +275,8 @@ _QUANTITIES = {
     "torque": _torque,
     "torque_rate": _torque_rate,
     "rod_force": _rod_force,
+    "stroke_speed": _stroke_speed,
+    "power": _power,
     "deflection": _deflection,
 }
 
@@ -299,6 +337,63 @@ def _peak(low, high):
     return jnp.maximum(-low, high)
 
 
+def _interpolant(params, motion, t, phi, phi_dot):
+    """The motion's derivatives (`_derivatives_of`) and the quintic Hermite coefficients of
+    $\\varphi$ on each saved step (with $\\ddot\\varphi$ from (2b), one-sided at the ends)."""
+    t0, h = t[:-1], jnp.diff(t)
+    derivatives = _derivatives_of(motion)
+    alpha, _, alpha_ddot = derivatives(jnp.stack([t0 + _INSIDE * h, t[1:] - _INSIDE * h]), 3)
+    phi_ddot = frame_acceleration(
+        params, jnp.stack([phi[:-1], phi[1:]]), boom_torque(params, alpha, alpha_ddot)
+    )
+    return derivatives, _hermite_coefficients(t, phi, phi_dot, phi_ddot[0], phi_ddot[1])
+
+
+class DenseSamples(eqx.Module):
+    """The continuous solution sampled at the ends and the Gauss-Legendre nodes of every saved
+    step (flat arrays in time order): times `t` (s), quadrature `weight` (of
+    $\\frac1T\\int_0^T \\cdot\\, dt$; zero at the step ends), $\\psi$ `psi` (rad),
+    $\\dot\\psi$ `psi_dot` (rad/s) and the drive torque `torque` $M$ (N m, eq. 4)."""
+
+    t: jax.Array
+    weight: jax.Array
+    psi: jax.Array
+    psi_dot: jax.Array
+    torque: jax.Array
+
+
+@eqx.filter_jit
+def dense_samples(params: BoomParameters, motion, t, phi, phi_dot, points: int = 4):
+    """`DenseSamples` of the continuous solution of `measure` (the same interpolant): the step
+    ends and `points` Gauss-Legendre nodes inside each step. The weights integrate a smooth
+    function of the solution to $O(h^{2\\,points})$; on the grid of `save_points_for`, the
+    largest of the samples of a quantity that varies on the motion's time scale $T$ is
+    within about $(h/T)^2$ of its continuous maximum, $h$ the samples' spacing."""
+    t, phi, phi_dot = (jnp.asarray(x, dtype=float) for x in (t, phi, phi_dot))
+    t0, h = t[:-1], jnp.diff(t)
+    derivatives, coefficients = _interpolant(params, motion, t, phi, phi_dot)
+    nodes, weights = np.polynomial.legendre.leggauss(points)
+    s = np.concatenate([[_INSIDE], 0.5 * (1 + nodes)])[:, None]
+    x = _state(derivatives, t0, h, coefficients, jnp.asarray(s, t.dtype))
+    step_weights = np.concatenate([[0.0], 0.5 * weights])[:, None] * h / (t[-1] - t[0])
+    end = _state(derivatives, t0[-1:], h[-1:], coefficients[:, -1:], 1 - _INSIDE)
+
+    def flat(inner, last):
+        return jnp.concatenate([inner.T.ravel(), last.ravel()])
+
+    psi, psi_dot = _psi(params, x)
+    psi_end, psi_dot_end = _psi(params, end)
+    torque = boom_torque(params, x.alpha[0], x.alpha[2])
+    torque_end = boom_torque(params, end.alpha[0], end.alpha[2])
+    return DenseSamples(
+        t=flat(t0 + s * h, t[-1:]),
+        weight=flat(step_weights, jnp.zeros(1, t.dtype)),
+        psi=flat(psi, psi_end),
+        psi_dot=flat(psi_dot, psi_dot_end),
+        torque=flat(torque, torque_end),
+    )
+
+
 @eqx.filter_jit
 def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
     """The measures of `motion` (see the module's docstring) from the frame's solution saved at
@@ -318,12 +413,7 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
     """
     t, phi, phi_dot = (jnp.asarray(x, dtype=float) for x in (t, phi, phi_dot))
     t0, h = t[:-1], jnp.diff(t)
-    derivatives = _derivatives_of(motion)
-    alpha, _, alpha_ddot = derivatives(jnp.stack([t0 + _INSIDE * h, t[1:] - _INSIDE * h]), 3)
-    phi_ddot = frame_acceleration(
-        params, jnp.stack([phi[:-1], phi[1:]]), boom_torque(params, alpha, alpha_ddot)
-    )
-    coefficients = _hermite_coefficients(t, phi, phi_dot, phi_ddot[0], phi_ddot[1])
+    derivatives, coefficients = _interpolant(params, motion, t, phi, phi_dot)
 
     def evaluate(s):
         x = _state(derivatives, t0, h, coefficients, s)
@@ -384,6 +474,8 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
         rod_force_max=high["rod_force"],
         peak_rod_force=_peak(low["rod_force"], high["rod_force"]),
         rms_rod_force=jnp.sqrt(jnp.sum(step_weights * force**2)),
+        peak_stroke_speed=_peak(low["stroke_speed"], high["stroke_speed"]),
+        peak_power=_peak(low["power"], high["power"]),
     )
 
 

@@ -73,6 +73,9 @@ _EXPORTS = {
     "Problem": "_problems.problem",
     "OptimizeRun": "_studies.optimize_run",
     "optimize": "_studies.optimize_run",
+    "MountingConstraint": "_problems.mounting",
+    "MountingDesign": "_problems.mounting",
+    "design_mounting": "_problems.mounting",
     "OptimizationResult": "_problems.boom",
     "optimize_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
@@ -176,6 +179,9 @@ if TYPE_CHECKING:
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
     from ._problems.cylinder import fit_command as fit_command
     from ._problems.cylinder import optimize_cylinder_motion as optimize_cylinder_motion
+    from ._problems.mounting import MountingConstraint as MountingConstraint
+    from ._problems.mounting import MountingDesign as MountingDesign
+    from ._problems.mounting import design_mounting as design_mounting
     from ._problems.problem import Problem as Problem
     from ._problems.schema import OPTIONS as OPTIONS
     from ._problems.schema import options_table as options_table

@@ -41,7 +41,15 @@ def _expected(motion, frame_start):
         d.psi, lambda t: d.alpha(t, 1) - d.phi_dot(t), T
     )
     phi_t, phi_dot_t = d.end
+
+    def psi_dot(t):
+        return d.alpha(t, 1) - d.phi_dot(t)
+
+    speed = extremes(lambda t: A1 * A2 * np.sin(d.psi(t)) * psi_dot(t) / length(d.psi(t)), None, T)
+    power = extremes(lambda t: d.torque(t) * psi_dot(t), None, T)
     return {
+        "peak_stroke_speed": max(-speed[0], speed[1]),
+        "peak_power": max(-power[0], power[1]),
         "rms_torque": math.sqrt(mean(lambda t: d.torque(t) ** 2, T)),
         "peak_torque": max(-torque[0], torque[1]),
         "torque_min": torque[0],

@@ -59,7 +59,7 @@ from .._optim.minimize import MinimizeSettings, Status
 from .._simulation.frame import SimulationSettings, check_simulation, fixed_steps_for, simulate
 from .._simulation.measures import dense_samples, measure, save_points_for
 
-__all__ = ["OBJECTIVES", "ConstraintReport", "MountingDesign", "design_mounting"]
+__all__ = ["OBJECTIVES", "MountingConstraint", "MountingDesign", "design_mounting"]
 
 #: The objectives of `design_mounting`.
 OBJECTIVES = ("peak", "rms", "speed")
@@ -74,7 +74,7 @@ _GRID = 81
 
 
 @dataclasses.dataclass(frozen=True)
-class ConstraintReport:
+class MountingConstraint:
     """One constraint at the design: its `name`, the design's `value` and the `limit` (SI
     units), the `margin` by which the limit is kept (same units, $\\ge 0$ when met), whether it
     is `active`, and its `multiplier`: the rate of change of the optimal objective with the
@@ -98,7 +98,7 @@ class MountingDesign:
       $\\max|M\\dot\\psi|$ (W, the same for every mounting); `peak_stroke_speed`
       $\\max|\\dot L|$ (m/s); `cylinder_length_min`, `cylinder_length_max` (m) and
       `stroke_ratio` $L_{max}/L_{min}$; `sin_psi_min` (of the motion).
-    - `constraints`: a `ConstraintReport` per constraint set; `active_constraints` names the
+    - `constraints`: a `MountingConstraint` per constraint set; `active_constraints` names the
       active ones.
     - `smoothing_bound`: for `"peak"` and `"speed"`, the bound $\\log(2N)/\\beta$ (objective
       units) on the final smooth maximum's excess over the samples' maximum; 0 for `"rms"`.
@@ -119,7 +119,7 @@ class MountingDesign:
     cylinder_length_max: float
     stroke_ratio: float
     sin_psi_min: float
-    constraints: tuple[ConstraintReport, ...]
+    constraints: tuple[MountingConstraint, ...]
     smoothing_bound: float
     converged: bool
     iterations: int
@@ -572,7 +572,7 @@ def design_mounting(
 
 
 def _reports(data, limits, result, a, scale, limit_values, bounds, exact, objective):
-    """A `ConstraintReport` per constraint set: margins from the exact measures, multipliers
+    """A `MountingConstraint` per constraint set: margins from the exact measures, multipliers
     as $\\partial f^*/\\partial q = $ `scale` $\\nu\\,\\partial g/\\partial q$."""
     min_length, max_length, max_ratio, min_sin_psi, max_speed = limit_values
     nu = result.inequality_multipliers
@@ -585,7 +585,7 @@ def _reports(data, limits, result, a, scale, limit_values, bounds, exact, object
         multiplier = multiplier + 0.0  # no negative zero
         active = bool(scaled >= -ACTIVE_TOLERANCE)
         reports.append(
-            ConstraintReport(name, float(value), float(limit), float(margin), active, multiplier)
+            MountingConstraint(name, float(value), float(limit), float(margin), active, multiplier)
         )
 
     for k, (lo, hi) in enumerate(bounds):
@@ -612,6 +612,6 @@ def _reports(data, limits, result, a, scale, limit_values, bounds, exact, object
         add("max_stroke_speed", peak, max_speed, max_speed - peak, np.max(g[7:]), mult)
     sin_min = float(exact.sin_psi_min)
     reports.append(
-        ConstraintReport("min_sin_psi", sin_min, min_sin_psi, sin_min - min_sin_psi, False, 0.0)
+        MountingConstraint("min_sin_psi", sin_min, min_sin_psi, sin_min - min_sin_psi, False, 0.0)
     )
     return tuple(reports)

@@ -151,21 +151,29 @@ def test_the_optimum_matches_a_grid_search(reference, case):
 
 
 @pytest.mark.slow
-def test_the_multipliers_are_the_objectives_sensitivities():
+@pytest.mark.parametrize(
+    "case,names,rel",
+    [
+        # a sampled maximum's gradient is first order in the samples' spacing
+        ("peak-lengths", ("min_length", "max_length"), 3e-3),
+        ("rms-max-length", ("max_length",), 1e-5),
+    ],
+)
+def test_the_multipliers_are_the_objectives_sensitivities(case, names, rel):
     """d(optimal objective)/d(limit) by central differences of re-solved designs."""
-    objective, limits = CASES["peak-lengths"]
+    objective, limits = CASES[case]
     design = jboom.design_mounting(motion=_motion(), objective=objective, **limits)
     reports = {r.name: r for r in design.constraints}
-    for name in ("min_length", "max_length"):
-        h = 1e-4
-        up = jboom.design_mounting(
-            motion=_motion(), objective=objective, **{**limits, name: limits[name] + h}
-        )
-        down = jboom.design_mounting(
-            motion=_motion(), objective=objective, **{**limits, name: limits[name] - h}
-        )
-        slope = (up.objective_value - down.objective_value) / (2 * h)
-        assert reports[name].multiplier == pytest.approx(slope, rel=1e-3)
+    h = 1e-4
+    for name in names:
+        values = [
+            jboom.design_mounting(
+                motion=_motion(), objective=objective, **{**limits, name: limits[name] + step}
+            ).objective_value
+            for step in (h, -h)
+        ]
+        slope = (values[0] - values[1]) / (2 * h)
+        assert reports[name].multiplier == pytest.approx(slope, rel=rel)
 
 
 @pytest.mark.slow

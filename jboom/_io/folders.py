@@ -4,7 +4,8 @@ A command's `--out` folder is taken when it is
 
 - missing, or empty;
 - a result of the same command, recognised by the record jboom writes there: `manifest.json`
-  (`{"command": "optimize", "files": [...]}`) for `jboom optimize`, whose folder is replaced
+  (`{"command": "optimize", "files": [...]}`) for `jboom optimize` and `jboom design`, whose
+  folder is replaced
   as a whole and so must hold nothing but the files it lists; `sweep.json` (the
   configuration and its hash) for `jboom sweep`, which resumes in it (its own checks then
   compare the hashes);
@@ -41,8 +42,10 @@ __all__ = [
     "manifest_bytes",
 ]
 
-#: the record of a `jboom optimize` folder: the command and the files it wrote
+#: the record of a `jboom optimize` (or `jboom design`) folder: the command and its files
 MANIFEST = "manifest.json"
+#: the commands that replace their folder as a whole, recorded by a manifest
+REPLACING_COMMANDS = ("optimize", "design")
 #: the record of a `jboom sweep` folder (`jboom._studies.sweep`)
 SWEEP_RECORD = "sweep.json"
 #: what `jboom optimize` wrote before its folders held a manifest
@@ -52,7 +55,7 @@ _SHOWN = 5
 
 
 def manifest_bytes(command: str, names) -> bytes:
-    """The manifest of a folder that `command` (`"optimize"`) writes with the files `names`."""
+    """The manifest of a folder that `command` (`"optimize"`, `"design"`) writes with the files `names`."""
     names = sorted({*names, MANIFEST})
     return (json.dumps({"command": command, "files": names}, indent=2) + "\n").encode()
 
@@ -76,8 +79,8 @@ def _record(path: Path) -> dict | None:
 
 
 def folder_kind(out: Path) -> tuple[str, list[str]]:
-    """What the output path `out` is: `"missing"`, `"file"`, `"empty"`, `"optimize"` (a
-    `jboom optimize` result and nothing else), `"sweep"` (a folder with a `sweep.json`
+    """What the output path `out` is: `"missing"`, `"file"`, `"empty"`, `"optimize"` or
+    `"design"` (a `jboom optimize` or `jboom design` result and nothing else), `"sweep"` (a folder with a `sweep.json`
     record) or `"other"`, with its entries (`_entries`; for `"other"` those that no
     recognised result explains)."""
     out = Path(out)
@@ -94,14 +97,16 @@ def folder_kind(out: Path) -> tuple[str, list[str]]:
         if record is not None and "config_hash" in record:
             return "sweep", entries
     manifest = _record(out / MANIFEST) if MANIFEST in names else None
-    if manifest is not None and manifest.get("command") == "optimize":
+    command = "optimize"
+    if manifest is not None and manifest.get("command") in REPLACING_COMMANDS:
         listed = set(manifest.get("files", [])) | {MANIFEST}
+        command = manifest["command"]
     elif MANIFEST not in names and {"summary.json", "config.json"} <= names:
         listed = _OPTIMIZE_FILES
     else:
         return "other", entries
     extra = sorted(names - listed)
-    return ("optimize", entries) if not extra else ("other", extra)
+    return (command, entries) if not extra else ("other", extra)
 
 
 def _listing(entries: list[str], total: int | None = None) -> str:
@@ -113,7 +118,7 @@ def _listing(entries: list[str], total: int | None = None) -> str:
 def _refusal(out: Path, command: str, kind: str, entries: list[str], total: int) -> str:
     if kind == "file":
         what = "is a file, not a folder"
-    elif kind in ("optimize", "sweep"):
+    elif kind in ("optimize", "sweep", "design"):
         what = f"holds a jboom {kind} result ({_listing(entries)}), which jboom {command} "
         what += "does not replace"
     elif total > len(entries):
@@ -170,11 +175,11 @@ def check_writable(out: Path) -> None:
 
 
 def check_output_folder(out: Path, command: str, overwrite: bool = False) -> str:
-    """Check that the command `command` (`"optimize"` or `"sweep"`) may write its result into
+    """Check that the command `command` (`"optimize"`, `"design"` or `"sweep"`) may write its result into
     `out` (the rules of this module), before anything is computed. Returns the folder's kind
     (`folder_kind`); raises an `OutputFolderError` naming the folder and what it holds."""
     out = Path(out)
-    if command == "optimize":  # a previous folder a killed write left aside goes back first
+    if command in REPLACING_COMMANDS:  # a folder a killed write left aside goes back first
         clean_folder_leftovers(out)
     kind, entries = folder_kind(out)
     if kind == "file":
@@ -188,8 +193,8 @@ def check_output_folder(out: Path, command: str, overwrite: bool = False) -> str
                 f"{holder.get('host')}). Nothing was computed or written: wait for it to "
                 "finish, or choose another --out."
             )
-    if command == "optimize" and out.exists() and holds_working_folder(out):
-        raise OutputFolderError(working_folder_message(out, "jboom optimize"))
+    if command in REPLACING_COMMANDS and out.exists() and holds_working_folder(out):
+        raise OutputFolderError(working_folder_message(out, f"jboom {command}"))
     if kind not in ("missing", "empty", command) and not overwrite:
         total = len(_entries(out))
         raise OutputFolderError(_refusal(out, command, kind, entries, total))

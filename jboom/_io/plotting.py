@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 
-__all__ = ["figure_png", "overview_figure", "pyplot", "warm_up"]
+__all__ = ["figure_png", "mounting_figure", "overview_figure", "pyplot", "warm_up"]
 
 
 def pyplot():
@@ -70,6 +70,39 @@ def overview_figure(arrays: dict[str, np.ndarray], title: str = ""):
     ax.set_xlabel("iteration")
     ax.set_ylabel("Newton decrement (convergence measure)")
     ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+#: (array name, scale to display units, axis label) of the mounting figure's panels.
+MOUNTING_PANELS = (
+    ("rod_force", 1e-3, "rod force F1 (kN)"),
+    ("stroke_speed", 1.0, "stroke speed L' (m/s)"),
+    ("cylinder_length", 1.0, "cylinder length L (m)"),
+)
+
+
+def mounting_figure(arrays: dict[str, np.ndarray], title: str = ""):
+    """The cylinder over the motion at the designed mounting beside the given one: rod force
+    (eq. 3), stroke speed, length, and the power $M\\dot\\psi$ (the same for both)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    (a1, a2), (g1, g2) = arrays["mounts"]
+    labels = (f"design a1 = {a1:.3f} m, a2 = {a2:.3f} m", f"given a1 = {g1:.3g} m, a2 = {g2:.3g} m")
+    for ax, (name, scale, label) in zip(axes.flat, MOUNTING_PANELS, strict=False):
+        ax.plot(arrays["t"], scale * arrays[name], lw=1.5, label=labels[0])
+        ax.plot(arrays["t"], scale * arrays[name + "_given"], lw=1.2, ls="--", label=labels[1])
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    ax = axes.flat[-1]
+    ax.plot(arrays["t"], 1e-3 * arrays["power"], lw=1.5, color="k")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("power M ψ' = F1 L' (kW)")
     ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)

@@ -120,6 +120,7 @@ def augmented_lagrangian(
     *,
     inequality=None,
     inequality_jacobian=None,
+    warm_start: ConstrainedResult | None = None,
 ) -> ConstrainedResult:
     """Minimize `fun(x)` subject to `constraint(x) == 0` and `inequality(x) <= 0` by the
     augmented Lagrangian method.
@@ -138,6 +139,10 @@ def augmented_lagrangian(
     - `inequality_jacobian`: optional function of `x` giving the `(p, n)` matrix used for
       $G$ in the preconditioner (default: `jax.jacrev(inequality)`); a cheap approximation
       is fine, it changes only the inner solves' speed.
+    - `warm_start`: optional, the `ConstrainedResult` of a related problem (the same
+      constraints' shapes, e.g. a continuation in a parameter of `fun`): its multipliers
+      $\\lambda$, $\\nu$ and penalty $\\mu$ start the method instead of $0$, $0$ and
+      `settings.penalty` (`x0` is still the start).
 
     **Returns:** a `ConstrainedResult`. Works under `jit`.
     """
@@ -159,6 +164,10 @@ def augmented_lagrangian(
     g0 = inequality(x0)
     lam0 = jnp.zeros_like(c0)
     nu0 = jnp.zeros_like(g0)
+    mu0 = jnp.asarray(settings.penalty, dtype)
+    if warm_start is not None:
+        lam0, nu0 = warm_start.multipliers, warm_start.inequality_multipliers
+        mu0 = jnp.asarray(warm_start.penalty, dtype)
     inner = settings.inner
     if hessian is None and inner.method == "lbfgs":
         hessian = jax.hessian(fun)
@@ -215,7 +224,6 @@ def augmented_lagrangian(
         diverged = s.inner_status == Status.DIVERGED
         return ~done(s) & ~diverged & (s.it < settings.max_outer)
 
-    mu0 = jnp.asarray(settings.penalty, dtype)
     measure0, violation0 = measures(x0, nu0, mu0)
     state = _Outer(
         x=x0,

@@ -30,7 +30,8 @@ constant):
 
 **Constraints:** $a_k \\in [lo_k, hi_k]$; $L_{min} \\ge$ `min_length`; $L_{max} \\le$
 `max_length`; $L_{max}/L_{min} \\le$ `max_stroke_ratio`; $|\\dot L(t_i)| \\le$
-`max_stroke_speed` at every sample; and $\\min\\sin\\psi \\ge$ `min_sin_psi`, which the
+`max_stroke_speed` at every sample (then, where the continuous peak exceeds the limit,
+again with the limit at the samples lowered by that excess, until it holds to $10^{-9}$); and $\\min\\sin\\psi \\ge$ `min_sin_psi`, which the
 mounting cannot change: it is checked on the motion. In $x = \\log a$, the scaled constraints
 go to `jboom.augmented_lagrangian` with Newton inner solves. Without active limits the
 optimum runs to the upper bounds (the force falls as both mounts grow); a unit scaling of both
@@ -58,17 +59,25 @@ from .._optim.augmented_lagrangian import ConstrainedSettings, augmented_lagrang
 from .._optim.minimize import MinimizeSettings, Status
 from .._simulation.frame import SimulationSettings, check_simulation, fixed_steps_for, simulate
 from .._simulation.measures import dense_samples, measure, save_points_for
+from .schema import DESIGN_OBJECTIVES
 
 __all__ = ["OBJECTIVES", "MountingConstraint", "MountingDesign", "design_mounting"]
 
 #: The objectives of `design_mounting`.
-OBJECTIVES = ("peak", "rms", "speed")
+OBJECTIVES = DESIGN_OBJECTIVES
 #: Units of the objectives.
 OBJECTIVE_UNITS = {"peak": "N", "rms": "N", "speed": "m/s"}
 #: A constraint is reported active where its scaled margin is within this.
 ACTIVE_TOLERANCE = 1e-6
 #: The smallest $\sin\psi$ at which eq. (3) counts as regular.
 SINGULAR_SIN = 1e-6
+#: Solves at most, each with the stroke speed's limit at the samples tightened by the
+#: continuous peak's excess over it, and the excess they leave (relative).
+_SPEED_ROUNDS = 4
+_SPEED_RTOL = 1e-9
+#: The scaled violations within which the starts beside the best feasible one are the best
+#: grid points (the first: feasible).
+_START_SLACKS = (0.0, 0.01, 0.03, 0.1)
 #: Points per mount of the grid on which the limits are checked before a solve.
 _GRID = 81
 
@@ -103,8 +112,9 @@ class MountingDesign:
     - `smoothing_bound`: for `"peak"` and `"speed"`, the bound $\\log(2N)/\\beta$ (objective
       units) on the final smooth maximum's excess over the samples' maximum; 0 for `"rms"`.
     - `converged`, `iterations` (inner Newton iterations in all), `outer_iterations`.
-    - `params`: the `BoomParameters` with the designed mounts; `motion`: the motion;
-      `simulation`: its frame (`jboom.simulate`, the grid of `jboom.save_points_for`).
+    - `params`: the `BoomParameters` with the designed mounts, `given` those passed in;
+      `motion`: the motion; `simulation`: its frame (`jboom.simulate`, the grid of
+      `jboom.save_points_for`); `arrays()`: what `jboom design` writes.
     """
 
     a1: float
@@ -125,8 +135,35 @@ class MountingDesign:
     iterations: int
     outer_iterations: int
     params: BoomParameters = dataclasses.field(repr=False)
+    given: BoomParameters = dataclasses.field(repr=False)
     motion: BoomMotion = dataclasses.field(repr=False)
     simulation: object = dataclasses.field(repr=False)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The motion and the cylinder over it (the saved grid of `simulation`): `t`,
+        `alpha`, `phi`, `psi`, `psi_dot`, `torque`, `power` $M\\dot\\psi$, and at the design
+        and at the `given` mounting `rod_force`, `stroke_speed`, `cylinder_length` (each
+        with the suffix `_given` for the latter); `mounts` $(a_1, a_2)$ of both (rows)."""
+        sim = jax.tree.map(np.asarray, self.simulation)
+        psi_dot = sim.alpha_dot - sim.phi_dot
+        arrays = {
+            "t": sim.t,
+            "alpha": sim.alpha,
+            "phi": sim.phi,
+            "psi": sim.psi,
+            "psi_dot": psi_dot,
+            "torque": sim.torque,
+            "power": sim.torque * psi_dot,
+        }
+        for suffix, params in (("", self.params), ("_given", self.given)):
+            force = np.asarray(rod_force(params, sim.torque, sim.psi))
+            arrays["rod_force" + suffix] = force
+            arrays["stroke_speed" + suffix] = sim.torque * psi_dot / force
+            arrays["cylinder_length" + suffix] = np.asarray(cylinder_length(params, sim.psi))
+        arrays["mounts"] = np.array(
+            [[float(p.boom_mount), float(p.frame_mount)] for p in (self.params, self.given)]
+        )
+        return arrays
 
     @property
     def active_constraints(self) -> tuple[str, ...]:
@@ -252,27 +289,40 @@ _SETTINGS = ConstrainedSettings(
     inner=MinimizeSettings(method="newton", gtol=1e-9, max_iterations=100),
     max_outer=40,
     ctol=1e-10,
+    penalty=1e3,
 )
 
 
 @eqx.filter_jit
-def _solve(objective: str, data: _Data, limits: _Limits, x0, scale, betas):
+def _solve(objective: str, data: _Data, limits: _Limits, starts, scale, betas):
     """Minimise the objective / `scale` over $x = \\log a$ for each $\\beta$ of `betas` in turn
-    (warm-started); returns the last `ConstrainedResult` and the iterations in all."""
+    (warm-started), from each row of `starts` (vmapped); returns the last
+    `ConstrainedResult` and the iterations in all of each start."""
+    return jax.vmap(lambda x0: _solve_from(objective, data, limits, x0, scale, betas))(starts)
 
-    def stage(carry, beta):
-        x, iterations = carry
-        result = augmented_lagrangian(
+
+def _solve_from(objective: str, data: _Data, limits: _Limits, x0, scale, betas):
+    def stage_at(x, beta, warm):
+        return augmented_lagrangian(
             lambda y: _objective(objective, data, jnp.exp(y), beta) / scale,
             None,
             x,
             _SETTINGS,
             inequality=lambda y: _constraints(data, limits, y),
+            warm_start=warm,
         )
-        return (result.x, iterations + result.inner_iterations), result
 
-    (_, iterations), results = jax.lax.scan(stage, (x0, jnp.asarray(0)), betas)
-    return jax.tree.map(lambda r: r[-1], results), iterations
+    # the first stage from zero multipliers; each next one from the last's (and its penalty),
+    # so that it starts at the last optimum's KKT point rather than wandering off it
+    first = stage_at(x0, betas[0], None)
+
+    def stage(carry, beta):
+        previous, iterations = carry
+        result = stage_at(previous.x, beta, previous)
+        return (result, iterations + result.inner_iterations), None
+
+    (last, iterations), _ = jax.lax.scan(stage, (first, first.inner_iterations), betas[1:])
+    return last, iterations
 
 
 @eqx.filter_jit
@@ -415,15 +465,17 @@ def _range_text(values, unit):
     return f"[{format_value(np.min(values), unit)}, {format_value(np.max(values), unit)}]"
 
 
-def _feasible_start(objective, data, limits, bounds, limit_values):
-    """The best point of a log-spaced grid over the bounds that meets the limits (the solve's
-    start), or `GeometryError` naming the lengths the bounds can reach."""
+def _starts(objective, data, limits, bounds, limit_values):
+    """The solve's starts: the best point of a log-spaced grid over the bounds that meets the
+    limits, and the best that meet them within each of `_START_SLACKS` (a feasible set
+    narrower than the grid's spacing lies near those); or `GeometryError` naming the lengths
+    the bounds can reach."""
     axes = [np.linspace(np.log(lo), np.log(hi), _GRID) for lo, hi in bounds]
     x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
     values, worst, l_min, l_max = (np.asarray(v) for v in _on_grid(objective, data, limits, x))
     ok = worst <= 0
     if not np.any(ok):
-        min_length, max_length, ratio, speed = limit_values
+        min_length, max_length, ratio, _, speed = limit_values
         ratios = l_max / l_min
         raise GeometryError(
             "no mounting within a1 in "
@@ -437,7 +489,7 @@ def _feasible_start(objective, data, limits, bounds, limit_values):
             f"{format_value(l_min[np.argmin(worst)], 'm')}, L_max = "
             f"{format_value(l_max[np.argmin(worst)], 'm')}. Widen the bounds or relax the limits."
         )
-    return x[np.argmin(np.where(ok, values, np.inf))]
+    return np.stack([x[np.argmin(np.where(worst <= s, values, np.inf))] for s in _START_SLACKS])
 
 
 def design_mounting(
@@ -464,8 +516,9 @@ def design_mounting(
       optimum is the motion unless `motion` is given, and it gives `params` and `frame_start`.
     - `motion`: the boom's motion $\\alpha(t)$ (a `jboom.BoomMotion`), instead of the optimum.
     - `params`: the `jboom.BoomParameters` (default: the problem's); their mounts are
-      replaced by the design. The solve starts from the best point of an 81 x 81 log-spaced
-      grid over the bounds that meets the limits.
+      replaced by the design. The solve starts from the best points of an 81 x 81
+      log-spaced grid over the bounds that meet the limits (or nearly), and the best of the
+      optima is taken.
     - `objective`: `"peak"` (max $|F_1|$, N), `"rms"` (RMS of $F_1$, N) or `"speed"`
       (max $|\\dot L|$, m/s).
     - `a1_bounds`, `a2_bounds`: `(LO, HI)` in m.
@@ -523,24 +576,43 @@ def design_mounting(
         inv_max_speed=jnp.asarray(inverse(max_stroke_speed)),
     )
     n_values = 2 * samples.psi.size
-    x0 = _feasible_start(objective, data, limits, bounds, limit_values)
-    scale = float(np.asarray(_objective(objective, data, jnp.exp(jnp.asarray(x0)))))
+    starts = _starts(objective, data, limits, bounds, limit_values)
+    scale = float(np.asarray(_objective(objective, data, jnp.exp(jnp.asarray(starts[0])))))
     if objective == "rms":
         targets = np.array([1.0])
     else:
         stages = int(np.ceil(np.log10(1e-2 / smoothing))) + 1
         targets = np.geomspace(1e-2, smoothing, max(stages, 2))
     betas = np.log(n_values) / (targets * scale)
-    result, iterations = _solve(objective, data, limits, jnp.asarray(x0), scale, jnp.asarray(betas))
-    result = jax.tree.map(np.asarray, result)
-    if int(result.status) == Status.DIVERGED or not np.all(np.isfinite(result.x)):
-        raise OptimizationError(
-            "the mounting design diverged (non-finite objective or constraints); check the "
-            "motion and the limits."
-        )
-    a = np.exp(result.x)
-    designed = _mounted(params, jnp.asarray(a))
-    exact = jax.tree.map(np.asarray, measure(designed, motion, sim.t, sim.phi, sim.phi_dot))
+    iterations, within = 0, True
+    for _ in range(_SPEED_ROUNDS):
+        results, used = _solve(objective, data, limits, starts, scale, jnp.asarray(betas))
+        results = jax.tree.map(np.asarray, results)
+        # the best of the starts' optima (converged ones first)
+        rank = np.where(results.status == Status.CONVERGED, results.value, np.inf)
+        rank = rank if np.isfinite(rank).any() else results.value
+        # of equal optima (the objective is symmetric in a1 and a2), the smallest a1
+        ties = rank <= np.min(rank) + 1e-9 * abs(np.min(rank))
+        best = int(np.argmin(np.where(ties, results.x[:, 0], np.inf)))
+        result = jax.tree.map(lambda r, i=best: r[i], results)
+        iterations += int(used[best])
+        if int(result.status) == Status.DIVERGED or not np.all(np.isfinite(result.x)):
+            raise OptimizationError(
+                "the mounting design diverged (non-finite objective or constraints); check "
+                "the motion and the limits."
+            )
+        a = np.exp(result.x)
+        designed = _mounted(params, jnp.asarray(a))
+        exact = jax.tree.map(np.asarray, measure(designed, motion, sim.t, sim.phi, sim.phi_dot))
+        if max_stroke_speed is None:
+            break
+        # the limit holds at the samples; tighten it there by the continuous peak's excess
+        excess = float(exact.peak_stroke_speed) / max_stroke_speed
+        within = excess <= 1 + _SPEED_RTOL
+        if within:
+            break
+        limits = eqx.tree_at(lambda m: m.inv_max_speed, limits, limits.inv_max_speed * excess)
+        starts = np.concatenate([result.x[None], starts[1:]])
     reports = _reports(data, limits, result, a, scale, limit_values, bounds, exact, objective)
     values = {
         "peak": float(exact.peak_rod_force),
@@ -562,10 +634,11 @@ def design_mounting(
         sin_psi_min=float(exact.sin_psi_min),
         constraints=reports,
         smoothing_bound=0.0 if objective == "rms" else float(np.log(n_values) / betas[-1]),
-        converged=int(result.status) == Status.CONVERGED,
+        converged=int(result.status) == Status.CONVERGED and within,
         iterations=int(iterations),
         outer_iterations=int(result.outer_iterations),
         params=designed,
+        given=params,
         motion=motion,
         simulation=sim,
     )

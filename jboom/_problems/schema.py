@@ -32,6 +32,8 @@ from .._errors import ParameterError, format_value
 
 __all__ = [
     "COMMANDS",
+    "COMMAND_SECTIONS",
+    "DESIGN_OBJECTIVES",
     "CONFIG_FORMATS",
     "CONSTRAINT_METHODS",
     "END_CONDITIONS",
@@ -50,7 +52,7 @@ __all__ = [
 ]
 
 #: The commands whose options come from the schema.
-COMMANDS = ("optimize", "sweep")
+COMMANDS = ("optimize", "sweep", "design")
 
 #: Sections of the schema, in the order of the help texts and the docs: key -> title.
 SECTIONS = {
@@ -63,8 +65,13 @@ SECTIONS = {
     "constraints": "Constraints (boom mode)",
     "frame_start": "Frame start",
     "numerics": "Numerical settings",
+    "design": "Mounting design (jboom design only)",
     "runner": "Sweep runner (jboom sweep only)",
 }
+#: Sections whose options are settings of one command, not of a problem.
+COMMAND_SECTIONS = ("design", "runner")
+#: `jboom.design_mounting`'s objectives.
+DESIGN_OBJECTIVES = ("peak", "rms", "speed")
 
 #: What the trajectory commands: the boom angle (the paper) or the cylinder's relative angle.
 MODES = ("boom", "cylinder")
@@ -85,8 +92,8 @@ _UNSET = object()
 @dataclasses.dataclass(frozen=True)
 class Option:
     """One option: its `name` (the config key; the command-line flag is `--name-with-dashes`),
-    Python `kind` (`float`, `int`, `bool`, `str` with `choices`, or `dict` for the criterion's
-    weights), `default`, `section` (a key of `SECTIONS`) and `help` text.
+    Python `kind` (`float`, `int`, `bool`, `str` with `choices`, `dict` for the criterion's
+    weights, or `tuple` for a pair of numbers LO HI), `default`, `section` (a key of `SECTIONS`) and `help` text.
 
     - `unit`: the user's unit (`"deg"` for angles, else SI; `""` for none); `degrees` marks
       the values that `to_si` converts from degrees to radians.
@@ -138,6 +145,8 @@ class Option:
             return "true, false"
         if self.kind is dict:
             return "TERM = W >= 0; TERM: " + ", ".join(TERM_NAMES)
+        if self.kind is tuple:
+            return f"LO HI, each {'>' if self.low_open else '>='} {self.low:g}"
         if self.low is None:
             return "any"
         return f"{'>' if self.low_open else '>='} {self.low:g}"
@@ -153,6 +162,8 @@ class Option:
             return str(value).lower()
         if self.kind is float:
             return f"{value:g}"
+        if self.kind is tuple:
+            return " ".join(f"{v:g}" for v in value)
         return str(value)
 
     def default_note(self, command: str | None = None) -> str:
@@ -183,6 +194,14 @@ class Option:
             return value
         if self.kind is dict:
             return _check_weights(self.name, value)
+        if self.kind is tuple:
+            if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+                raise ParameterError(
+                    f"{self.name} must be two numbers LO HI{' in ' + self.unit if self.unit else ''}"
+                    f", got {format_value(value)}."
+                )
+            single = dataclasses.replace(self, kind=float, optional=False)
+            return tuple(single.check(v) for v in value)
         if self.kind is int:
             if isinstance(value, bool) or not isinstance(value, int) or value < self.low:
                 raise ParameterError(
@@ -253,6 +272,40 @@ def _check_weights(name: str, value) -> dict:
 
 def _weights_text(weights: Mapping) -> str:
     return ", ".join(f"{term}={weight:g}" for term, weight in weights.items())
+
+
+def _design_bounds(name, help):
+    """Bounds (LO, HI) on a mount of `jboom design`, in m."""
+    return Option(
+        name,
+        tuple,
+        (0.2, 2.0),
+        "design",
+        help,
+        unit="m",
+        low=0.0,
+        low_open=True,
+        commands=("design",),
+    )
+
+
+def _design_limit(name, help, unit, default=None, low=0.0):
+    """A limit of `jboom design` above `low`; optional (`None`: no limit) unless it has a
+    default."""
+    return Option(
+        name,
+        float,
+        default,
+        "design",
+        help,
+        unit=unit,
+        low=low,
+        low_open=True,
+        noun="limit",
+        optional=default is None,
+        none="no limit",
+        commands=("design",),
+    )
 
 
 def _model(name, help, unit, low=0.0, low_open=True, **more):
@@ -515,6 +568,38 @@ OPTIONS: dict[str, Option] = {
             sweep_default=0,
         ),
         Option(
+            "objective",
+            str,
+            "peak",
+            "design",
+            "What the mounting minimises: peak |F1| (N), RMS of F1 (N) or peak stroke "
+            "speed |L'| (m/s) over the motion",
+            choices=DESIGN_OBJECTIVES,
+            commands=("design",),
+        ),
+        _design_bounds("a1_bounds", "Bounds on the boom mount a1 (distance from the hinge)"),
+        _design_bounds("a2_bounds", "Bounds on the frame mount a2 (distance from the hinge)"),
+        _design_limit("min_length", "Least cylinder length L over the motion", "m"),
+        _design_limit("max_length", "Greatest cylinder length L over the motion", "m"),
+        _design_limit(
+            "max_stroke_ratio",
+            "Greatest stroke ratio L_max / L_min (a cylinder's body holds its stroke)",
+            "",
+            default=2.0,
+            low=1.0,
+        ),
+        Option(
+            "min_sin_psi",
+            float,
+            0.05,
+            "design",
+            "Least sin(psi) over the motion, a margin from the singularity of eq. 3 (psi "
+            "does not depend on the mounts: a check of the motion)",
+            low=0.0,
+            commands=("design",),
+        ),
+        _design_limit("max_stroke_speed", "Greatest stroke speed |L'| (pump flow)", "m/s"),
+        Option(
             "chunk_size",
             int,
             64,
@@ -551,7 +636,7 @@ def options_for(command: str | None = None, *, section: str | None = None) -> li
     return [
         o
         for o in OPTIONS.values()
-        if (command in o.commands if command else o.section != "runner")
+        if (command in o.commands if command else o.section not in COMMAND_SECTIONS)
         and (section is None or o.section == section)
     ]
 
@@ -594,9 +679,10 @@ def check_keys(mapping: Mapping, command: str | None = None) -> None:
         if key in valid:
             continue
         if key in OPTIONS:
-            raise ParameterError(
-                f"{key!r} is a setting of the sweep runner (jboom sweep), not of a problem."
-            )
+            owner = "the sweep runner (jboom sweep)"
+            if OPTIONS[key].section == "design":
+                owner = "the mounting design (jboom design)"
+            raise ParameterError(f"{key!r} is a setting of {owner}, not of a problem.")
         close = difflib.get_close_matches(str(key), valid, n=3)
         hint = f" Did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
         raise ParameterError(

@@ -171,6 +171,16 @@ def _click_option(option: Option, command: str):
             callback=lambda ctx, param, value: parse_weights(value),
             help=help_text,
         )
+    if option.kind is tuple:
+        return click.option(
+            option.flag,
+            option.name,
+            type=float,
+            nargs=2,
+            default=None,
+            metavar="LO HI",
+            help=help_text,
+        )
     if option.choices:
         kind = click.Choice(option.choices)
     elif command == "sweep" and option.sweep == "axis":

@@ -25,6 +25,7 @@ from ._common import (
     output_options,
     schema_options,
 )
+from .design import design
 from .sweep import plot, sweep
 
 
@@ -114,6 +115,7 @@ def optimize(config_file, out, overwrite, as_json, no_plots, **options):
 
 main.add_command(sweep)
 main.add_command(plot)
+main.add_command(design)
 
 
 if __name__ == "__main__":  # pragma: no cover

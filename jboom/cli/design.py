@@ -1,0 +1,118 @@
+"""`jboom design`: the cylinder's mounting points (a1, a2) for a boom-mode motion.
+
+The motion is the optimum of the problem that the options of `jboom optimize` describe (the
+paper's case by default); `jboom.design_mounting` then minimises the objective over the mounts
+under the limits. The output folder holds the arrays, the configuration, provenance, the JSON
+summary and a figure (the cylinder at the design beside the given mounting), written all at
+once or not at all; bad input gives a message naming the value, a non-zero exit status, and
+nothing written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from .._errors import JboomError, OptimizationError
+from .._io.folders import MANIFEST, check_output_folder, manifest_bytes
+from ._common import Command, command_values, configure_jax, fail, output_options, schema_options
+
+#: The units of the summary's values.
+UNITS = {
+    "a1": "m",
+    "a2": "m",
+    "objective_value": "N (peak, rms) or m/s (speed)",
+    "peak_force": "N",
+    "rms_force": "N",
+    "peak_power": "W (max |M psi'| = max |F1 L'|: the same for every mounting)",
+    "peak_stroke_speed": "m/s",
+    "cylinder_length_min": "m",
+    "cylinder_length_max": "m",
+    "smoothing_bound": "objective's unit (smooth maximum minus the samples' maximum, at most)",
+    "constraints": "value, limit, margin in SI units (m, m/s; bounds in m); multiplier: "
+    "d(optimal objective)/d(limit)",
+}
+
+
+@click.command(cls=Command)
+@schema_options("design")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="JSON or TOML file of option keys (docs/problem.md), the design's included; "
+    "command-line options override it key by key.",
+)
+@output_options(
+    Path("results/design"),
+    "Output folder, replaced as a whole when the run succeeds: it must be missing, empty, or "
+    "hold a jboom design result and nothing else (else refused before anything is "
+    "computed; see --overwrite).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+@click.option("--no-plots", is_flag=True, help="Do not draw figures.")
+def design(config_file, out, overwrite, as_json, no_plots, **options):
+    """Design the cylinder's mounts a1 (boom) and a2 (frame) for the optimal motion of the
+    problem: minimise the peak or RMS rod force (eq. 3) or the peak stroke speed, within
+    bounds on the mounts and limits on the cylinder's length, stroke ratio and speed."""
+    try:
+        values = command_values(config_file, options, "design")
+        from .._problems.schema import check_keys, options_for
+
+        check_keys(values, "design")
+        design_options = options_for("design", section="design")
+        names = [o.name for o in design_options]
+        settings = {o.name: o.check(values.get(o.name, o.default)) for o in design_options}
+        check_output_folder(out, "design", overwrite)  # before JAX is imported
+        configure_jax(quick_compile=True)
+        from .._problems.problem import Problem
+
+        problem = Problem({k: v for k, v in values.items() if k not in names})
+        from .._io.files import json_bytes, npz_bytes, write_directory
+        from .._io.provenance import provenance
+        from .._problems.mounting import design_mounting
+
+        result = design_mounting(problem, **settings)
+        if not result.converged:
+            raise OptimizationError(
+                f"the mounting design did not converge ({result.outer_iterations} outer "
+                "iterations); relax the limits or widen the bounds."
+            )
+        summary = dict(result.summary(), units=UNITS)
+        arrays = result.arrays()
+        config = {**problem.to_dict(), **{k: v for k, v in settings.items() if v is not None}}
+        files = {
+            "summary.json": json_bytes(summary),
+            "config.json": json_bytes(config),
+            "provenance.json": json_bytes(provenance()),
+            "arrays.npz": npz_bytes(arrays),
+        }
+        if not no_plots:
+            from .._io.plotting import figure_png, mounting_figure
+
+            title = (
+                f"{result.objective} design for the optimal motion {problem.alpha_start:g}° → "
+                f"{problem.alpha_end:g}° in {problem.duration:g} s"
+            )
+            files["mounting.png"] = figure_png(mounting_figure(arrays, title))
+        files[MANIFEST] = manifest_bytes("design", files)
+        check_output_folder(out, "design", overwrite)  # still so (nothing else wrote there)
+        write_directory(out, files)
+    except (JboomError, OSError) as error:
+        fail(error)
+    summary = dict(summary, output_dir=str(out), files=sorted(files))
+    if as_json:
+        import json
+
+        click.echo(json.dumps(summary))
+    else:
+        s = summary
+        active = ", ".join(s["active_constraints"]) or "none"
+        click.echo(
+            f"Mounts a1 = {s['a1']:.4f} m, a2 = {s['a2']:.4f} m: peak rod force "
+            f"{s['peak_force']:.0f} N (RMS {s['rms_force']:.0f} N), peak stroke speed "
+            f"{s['peak_stroke_speed']:.4f} m/s, length {s['cylinder_length_min']:.4f}.."
+            f"{s['cylinder_length_max']:.4f} m (ratio {s['stroke_ratio']:.4f}); active: "
+            f"{active}; {s['iterations']} iterations. Results in {out}/"
+        )

@@ -73,3 +73,17 @@ def test_benchmark_compile_smoke(tmp_path):
         ("residual", "solve_motion"),
     ]
     assert all(r["compile_seconds"] > 0 and r["run_seconds"] > 0 for r in report["rows"])
+
+
+@pytest.mark.slow
+def test_mounting_figures_smoke(tmp_path):
+    """experiments/mounting_figures.py in SMOKE mode: the two figures, and an optimum with
+    both length limits active whose peak rod force is below that of the paper's mountings
+    that meet the limits."""
+    out = tmp_path / "mounting"
+    _run("mounting_figures.py", "--out", str(out), tmp_path=tmp_path)
+    assert {"mounting_fig8.png", "mounting_map.png"} <= {p.name for p in out.iterdir()}
+    (summary,) = json.loads((out / "results.json").read_text())
+    assert summary["converged"]
+    assert set(summary["active_constraints"]) == {"min_length", "max_length"}
+    assert summary["peak_force"] < summary["fig8_1_1"]["peak_force"]

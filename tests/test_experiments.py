@@ -86,4 +86,4 @@ def test_mounting_figures_smoke(tmp_path):
     (summary,) = json.loads((out / "results.json").read_text())
     assert summary["converged"]
     assert set(summary["active_constraints"]) == {"min_length", "max_length"}
-    assert summary["peak_force"] < summary["fig8_1_1"]["peak_force"]
+    assert summary["peak_force"] < summary["fig8_0.5_1"]["peak_force"]  # Fig. 8a meets them

@@ -232,8 +232,9 @@ def _mounted(params: BoomParameters, a):
 def _geometry(data: _Data, a):
     """(F_1 at the samples, $\\dot L$ at the samples, $L_{min}$, $L_{max}$) at mounts `a`."""
     params = _mounted(data.params, a)
-    force = rod_force(params, data.torque, data.psi)
-    speed = data.torque * data.psi_dot / force  # L' = lever psi' = M psi' / F1
+    per_torque = rod_force(params, jnp.ones_like(data.psi), data.psi)  # 1 / lever, eq. (3)
+    force = data.torque * per_torque
+    speed = data.psi_dot / per_torque  # L' = lever psi'
     lengths = cylinder_length(params, jnp.arccos(jnp.stack([data.cos_max, data.cos_min])))
     return force, speed, lengths[0], lengths[1]
 
@@ -256,8 +257,9 @@ def _objective(objective: str, data: _Data, a, beta=None):
 
 
 def _constraints(data: _Data, limits: _Limits, x):
-    """The scaled inequalities $g(x) \\le 0$ in the order of `_NAMES` (the speed's last: two
-    per sample)."""
+    """The scaled inequalities $g(x) \\le 0$: the lower bounds of $\\log a_1, \\log a_2$, their
+    upper bounds, `min_length`, `max_length`, `max_stroke_ratio`, and `max_stroke_speed` at
+    every sample ($+\\dot L$, then $-\\dot L$)."""
     _, speed, l_min, l_max = _geometry(data, jnp.exp(x))
     return jnp.concatenate(
         [
@@ -276,15 +278,6 @@ def _constraints(data: _Data, limits: _Limits, x):
     )
 
 
-_NAMES = (
-    "a1_min",
-    "a2_min",
-    "a1_max",
-    "a2_max",
-    "min_length",
-    "max_length",
-    "max_stroke_ratio",
-)
 _SETTINGS = ConstrainedSettings(
     inner=MinimizeSettings(method="newton", gtol=1e-9, max_iterations=100),
     max_outer=40,

@@ -579,7 +579,9 @@ def design_mounting(
     betas = np.log(n_values) / (targets * scale)
     iterations, within = 0, True
     for _ in range(_SPEED_ROUNDS):
-        results, used = _solve(objective, data, limits, starts, scale, jnp.asarray(betas))
+        results, used = _solve(
+            objective, data, limits, starts, jnp.asarray(scale), jnp.asarray(betas)
+        )
         results = jax.tree.map(np.asarray, results)
         # the best of the starts' optima (converged ones first)
         rank = np.where(results.status == Status.CONVERGED, results.value, np.inf)

@@ -27,8 +27,8 @@ class Reference:
     """The objectives and limits of a mounting, from the DOP853 solution of the motion: the
     samples of a 20001-point grid, RMS by 10-point Gauss-Legendre, psi's extremes by brentq."""
 
-    def __init__(self, motion):
-        d = dense(motion, 5e5, "zero")
+    def __init__(self, motion, c=5e5):
+        d = dense(motion, c, "zero")
         T = d.T
         t = np.linspace(0.0, T, 20001)
         x, w = np.polynomial.legendre.leggauss(10)
@@ -75,6 +75,23 @@ def _feasible(values, limits, slack=0.0):
     if "max_stroke_speed" in limits:
         ok &= speed <= limits["max_stroke_speed"] * (1 + slack)
     return ok
+
+
+def _robust(references, combine):
+    """An evaluation of the sample of `references`: the objectives combined by `combine`, the
+    peak stroke speed and the lengths the worst over the sample."""
+
+    class Robust:
+        @staticmethod
+        def evaluate(a1, a2):
+            each = [r.evaluate(a1, a2) for r in references]
+            return (
+                *(combine([e[i] for e in each], axis=0) for i in range(3)),
+                np.min([e[3] for e in each], axis=0),
+                np.max([e[4] for e in each], axis=0),
+            )
+
+    return Robust()
 
 
 def _grid_search(reference, objective, limits, n=41, levels=5):
@@ -276,3 +293,33 @@ def test_a_singular_motion_is_a_geometry_error():
         jboom.design_mounting(motion=motion)
     with pytest.raises(jboom.GeometryError, match="below min_sin_psi=0.9"):
         jboom.design_mounting(motion=_motion(), min_sin_psi=0.9)
+
+
+STIFFNESS = (2.5e5, 1e6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robust,combine", [("mean", np.mean), ("max", np.max)])
+def test_a_robust_design_matches_a_grid_search(robust, combine):
+    """Over a stiffness sample: the mean or the largest RMS rod force, with the longest
+    length limited (the stroke speed's worst case over the sample is the third value)."""
+    limits = {"max_length": 1.2}
+    motion = _motion()
+    design = jboom.design_mounting(
+        motion=motion, objective="rms", stiffness=STIFFNESS, robust=robust, **limits
+    )
+    assert design.converged and design.robust == robust
+    reference = _robust([Reference(motion, c) for c in STIFFNESS], combine)
+    values = reference.evaluate(design.a1, design.a2)
+    assert _feasible(values, limits, slack=1e-8)
+    best, _ = _grid_search(reference, "rms", limits)
+    assert values[1] == pytest.approx(best, rel=RELATIVE)
+    assert design.objective_value == pytest.approx(values[1], rel=1e-6)
+    assert design.per_stiffness["stiffness"] == STIFFNESS
+
+
+def test_a_bad_stiffness_sample_is_a_parameter_error():
+    with pytest.raises(jboom.ParameterError, match="stiffness must be one or more positive"):
+        jboom.design_mounting(motion=_motion(), stiffness=[5e5, -1.0])
+    with pytest.raises(jboom.ParameterError, match="robust must be one of"):
+        jboom.design_mounting(motion=_motion(), stiffness=[5e5], robust="median")

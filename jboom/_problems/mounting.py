@@ -33,7 +33,7 @@ constant):
 `max_stroke_speed` at every sample (then, where the continuous peak exceeds the limit,
 again with the limit at the samples lowered by that excess, until it holds to $10^{-9}$); and $\\min\\sin\\psi \\ge$ `min_sin_psi`, which the
 mounting cannot change: it is checked on the motion. In $x = \\log a$, the scaled constraints
-go to `jboom.augmented_lagrangian` with Newton inner solves. Without active limits the
+go to the augmented Lagrangian of `jboom._optim` with Newton inner solves. Without active limits the
 optimum runs to the upper bounds (the force falls as both mounts grow); a unit scaling of both
 mounts leaves $L_{max}/L_{min}$ unchanged, so the stroke ratio fixes the shape $a_1/a_2$ and
 the lengths fix the size.
@@ -61,10 +61,12 @@ from .._simulation.frame import SimulationSettings, check_simulation, fixed_step
 from .._simulation.measures import dense_samples, measure, save_points_for
 from .schema import DESIGN_OBJECTIVES
 
-__all__ = ["OBJECTIVES", "MountingConstraint", "MountingDesign", "design_mounting"]
+__all__ = ["OBJECTIVES", "ROBUST", "MountingConstraint", "MountingDesign", "design_mounting"]
 
 #: The objectives of `design_mounting`.
 OBJECTIVES = DESIGN_OBJECTIVES
+#: How a robust design combines the objective over a stiffness sample.
+ROBUST = ("mean", "max")
 #: Units of the objectives.
 OBJECTIVE_UNITS = {"peak": "N", "rms": "N", "speed": "m/s"}
 #: A constraint is reported active where its scaled margin is within this.
@@ -112,6 +114,10 @@ class MountingDesign:
     - `smoothing_bound`: for `"peak"` and `"speed"`, the bound $\\log(2N)/\\beta$ (objective
       units) on the final smooth maximum's excess over the samples' maximum; 0 for `"rms"`.
     - `converged`, `iterations` (inner Newton iterations in all), `outer_iterations`.
+    - For a stiffness sample (robust design): `robust` (`"mean"` or `"max"`),
+      `objective_value` the mean or the largest of the exact objective over the sample, the
+      other values the worst over it, and `per_stiffness` each stiffness's `peak_rod_force`,
+      `rms_rod_force`, `peak_stroke_speed` and `peak_power` (tuples, with `stiffness`).
     - `params`: the `BoomParameters` with the designed mounts, `given` those passed in;
       `motion`: the motion; `simulation`: its frame (`jboom.simulate`, the grid of
       `jboom.save_points_for`); `arrays()`: what `jboom design` writes.
@@ -138,6 +144,8 @@ class MountingDesign:
     given: BoomParameters = dataclasses.field(repr=False)
     motion: BoomMotion = dataclasses.field(repr=False)
     simulation: object = dataclasses.field(repr=False)
+    robust: str | None = None
+    per_stiffness: dict = dataclasses.field(default_factory=dict)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The motion and the cylinder over it (the saved grid of `simulation`): `t`,
@@ -190,6 +198,9 @@ class MountingDesign:
             "outer_iterations",
         )
         out = {k: getattr(self, k) for k in keys}
+        if self.robust is not None:
+            out["robust"] = self.robust
+            out["per_stiffness"] = {k: list(v) for k, v in self.per_stiffness.items()}
         out["active_constraints"] = list(self.active_constraints)
         out["constraints"] = {c.name: dataclasses.asdict(c) for c in self.constraints}
         return out
@@ -199,8 +210,9 @@ class MountingDesign:
 
 
 class _Data(eqx.Module):
-    """What the design needs from the motion (arrays): the samples and the range of
-    $\\cos\\psi$ ($[\\cos_{min}, \\cos_{max}]$ over $[\\psi_{min}, \\psi_{max}]$)."""
+    """What the design needs from the motion (arrays): the samples, one row per stiffness of
+    the sample (one row: the given one), and the range of $\\cos\\psi$
+    ($[\\cos_{min}, \\cos_{max}]$ over $[\\psi_{min}, \\psi_{max}]$ of every row)."""
 
     params: BoomParameters
     psi: jax.Array
@@ -249,11 +261,17 @@ def _smooth_max(values, beta):
     return top + jnp.log(jnp.sum(jnp.exp(beta * (both - top)))) / beta
 
 
-def _objective(objective: str, data: _Data, a, beta=None):
+def _objective(objective: str, robust: str, data: _Data, a, beta=None):
+    """The objective at mounts `a`: of each row of samples, combined over the rows by their
+    mean or (`robust="max"`) their smooth maximum."""
     force, speed, _, _ = _geometry(data, a)
     if objective == "rms":
-        return jnp.sqrt(jnp.sum(data.weight * force**2))
-    return _smooth_max(force if objective == "peak" else speed, beta)
+        each = jnp.sqrt(jnp.sum(data.weight * force**2, axis=-1))
+        return _smooth_max(each, beta) if robust == "max" else jnp.mean(each)
+    values = force if objective == "peak" else speed
+    if robust == "max":
+        return _smooth_max(values.ravel(), beta)
+    return jnp.mean(jax.vmap(lambda v: _smooth_max(v, beta))(values))
 
 
 def _constraints(data: _Data, limits: _Limits, x):
@@ -272,8 +290,8 @@ def _constraints(data: _Data, limits: _Limits, x):
                     l_max / l_min * limits.inv_max_ratio - 1,
                 ]
             ),
-            speed * limits.inv_max_speed - 1,
-            -speed * limits.inv_max_speed - 1,
+            speed.ravel() * limits.inv_max_speed - 1,
+            -speed.ravel() * limits.inv_max_speed - 1,
         ]
     )
 
@@ -287,17 +305,21 @@ _SETTINGS = ConstrainedSettings(
 
 
 @eqx.filter_jit
-def _solve(objective: str, data: _Data, limits: _Limits, starts, scale, betas):
+def _solve(objective: str, robust: str, data: _Data, limits: _Limits, starts, scale, betas):
     """Minimise the objective / `scale` over $x = \\log a$ for each $\\beta$ of `betas` in turn
     (warm-started), from each row of `starts` (vmapped); returns the last
     `ConstrainedResult` and the iterations in all of each start."""
-    return jax.vmap(lambda x0: _solve_from(objective, data, limits, x0, scale, betas))(starts)
+
+    def solve(x0):
+        return _solve_from(objective, robust, data, limits, x0, scale, betas)
+
+    return jax.vmap(solve)(starts)
 
 
-def _solve_from(objective: str, data: _Data, limits: _Limits, x0, scale, betas):
+def _solve_from(objective: str, robust: str, data: _Data, limits: _Limits, x0, scale, betas):
     def stage_at(x, beta, warm):
         return augmented_lagrangian(
-            lambda y: _objective(objective, data, jnp.exp(y), beta) / scale,
+            lambda y: _objective(objective, robust, data, jnp.exp(y), beta) / scale,
             None,
             x,
             _SETTINGS,
@@ -319,14 +341,14 @@ def _solve_from(objective: str, data: _Data, limits: _Limits, x0, scale, betas):
 
 
 @eqx.filter_jit
-def _on_grid(objective: str, data: _Data, limits: _Limits, x):
+def _on_grid(objective: str, robust: str, data: _Data, limits: _Limits, x):
     """The objective (its samples' maximum for `"peak"` and `"speed"`), the largest scaled constraint, $L_{min}$ and
     $L_{max}$ at each row of `x` ($\\log a$)."""
 
     def at(y):
         _, _, l_min, l_max = _geometry(data, jnp.exp(y))
         g = _constraints(data, limits, y)
-        return _objective(objective, data, jnp.exp(y)), jnp.max(g[4:]), l_min, l_max
+        return _objective(objective, robust, data, jnp.exp(y)), jnp.max(g[4:]), l_min, l_max
 
     return jax.vmap(at)(x)
 
@@ -445,8 +467,7 @@ def _problem_motion(problem, params):
     return result.motion
 
 
-def _simulated(params, motion, frame_start: str):
-    n_save = save_points_for(params, motion.duration)
+def _simulated(params, motion, frame_start: str, n_save: int):
     max_steps = max(SimulationSettings().max_steps, fixed_steps_for(params, motion.duration, 40))
     settings = SimulationSettings(solver="dopri8-diffrax", max_steps=max_steps)
     sim = simulate(params, motion, frame_start=frame_start, n_save=n_save, settings=settings)
@@ -458,14 +479,16 @@ def _range_text(values, unit):
     return f"[{format_value(np.min(values), unit)}, {format_value(np.max(values), unit)}]"
 
 
-def _starts(objective, data, limits, bounds, limit_values):
+def _starts(objective, robust, data, limits, bounds, limit_values):
     """The solve's starts: the best point of a log-spaced grid over the bounds that meets the
     limits, and the best that meet them within each of `_START_SLACKS` (a feasible set
     narrower than the grid's spacing lies near those); or `GeometryError` naming the lengths
     the bounds can reach."""
     axes = [np.linspace(np.log(lo), np.log(hi), _GRID) for lo, hi in bounds]
     x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
-    values, worst, l_min, l_max = (np.asarray(v) for v in _on_grid(objective, data, limits, x))
+    values, worst, l_min, l_max = (
+        np.asarray(v) for v in _on_grid(objective, robust, data, limits, x)
+    )
     ok = worst <= 0
     if not np.any(ok):
         min_length, max_length, ratio, _, speed = limit_values
@@ -500,6 +523,8 @@ def design_mounting(
     max_stroke_speed: float | None = None,
     frame_start: str | None = None,
     smoothing: float = 1e-6,
+    stiffness=None,
+    robust: str = "mean",
 ) -> MountingDesign:
     """The cylinder's mounting $(a_1, a_2)$ that minimises `objective` for a boom-mode motion
     (see the module's docstring for the maths).
@@ -521,6 +546,9 @@ def design_mounting(
       `max_stroke_speed` (m/s): on $|\\dot L|$.
     - `frame_start`: `"zero"` or `"equilibrium"` (default: the problem's).
     - `smoothing`: the smooth maximum's error bound, relative to the start's peak.
+    - `stiffness`: optional, a sample of base stiffnesses $c$ (N/m) for a robust design: the
+      motion is simulated at each, the objective is their mean (`robust="mean"`) or their
+      smooth maximum (`robust="max"`), and the limits hold at every one.
 
     **Returns:** a `MountingDesign`. Raises `ParameterError` for bad limits, `GeometryError`
     where the motion makes eq. (3) singular or no mounting in the bounds meets the limits, and
@@ -542,19 +570,25 @@ def design_mounting(
     frame_start = problem.frame_start if frame_start is None else frame_start
     motion = _problem_motion(problem, params) if motion is None else motion
 
-    sim = _simulated(params, motion, frame_start)
-    base = jax.tree.map(np.asarray, measure(params, motion, sim.t, sim.phi, sim.phi_dot))
-    _check_motion(base, min_sin_psi)
-    samples = dense_samples(params, motion, sim.t, sim.phi, sim.phi_dot)
+    samples_of = _stiffness_sample(params, stiffness, robust)
+    n_save = max(save_points_for(p, motion.duration) for p in (params, *samples_of))
+    sim = _simulated(params, motion, frame_start, n_save)
+    rows = []  # per stiffness: its parameters, simulation and measures
+    for p in samples_of or [params]:
+        run = sim if p is params else _simulated(p, motion, frame_start, n_save)
+        base = jax.tree.map(np.asarray, measure(p, motion, run.t, run.phi, run.phi_dot))
+        _check_motion(base, min_sin_psi)
+        rows.append((p, run, base, dense_samples(p, motion, run.t, run.phi, run.phi_dot)))
+    samples = [row[3] for row in rows]
     # sin(psi) > 0 along the motion: psi stays in one interval where cos is decreasing
     data = _Data(
         params=params,
-        psi=samples.psi,
-        psi_dot=samples.psi_dot,
-        torque=samples.torque,
-        weight=samples.weight,
-        cos_min=jnp.asarray(np.cos(base.psi_max)),
-        cos_max=jnp.asarray(np.cos(base.psi_min)),
+        psi=jnp.stack([x.psi for x in samples]),
+        psi_dot=jnp.stack([x.psi_dot for x in samples]),
+        torque=jnp.stack([x.torque for x in samples]),
+        weight=jnp.stack([x.weight for x in samples]),
+        cos_min=jnp.asarray(np.cos(max(row[2].psi_max for row in rows))),
+        cos_max=jnp.asarray(np.cos(min(row[2].psi_min for row in rows))),
     )
 
     def inverse(value):
@@ -568,10 +602,14 @@ def design_mounting(
         inv_max_ratio=jnp.asarray(inverse(max_stroke_ratio)),
         inv_max_speed=jnp.asarray(inverse(max_stroke_speed)),
     )
-    n_values = 2 * samples.psi.size
-    starts = _starts(objective, data, limits, bounds, limit_values)
-    scale = float(np.asarray(_objective(objective, data, jnp.exp(jnp.asarray(starts[0])))))
-    if objective == "rms":
+    k, n = data.psi.shape
+    # the values a smooth maximum takes: +-v of each sample (of one row, or of all rows)
+    n_values = {"rms": 2 * k, "mean": 2 * n, "max": 2 * k * n}
+    n_values = n_values["rms" if objective == "rms" else robust]
+    starts = _starts(objective, robust, data, limits, bounds, limit_values)
+    at_start = _objective(objective, robust, data, jnp.exp(jnp.asarray(starts[0])))
+    scale = float(np.asarray(at_start))
+    if objective == "rms" and robust == "mean":
         targets = np.array([1.0])
     else:
         stages = int(np.ceil(np.log10(1e-2 / smoothing))) + 1
@@ -580,7 +618,7 @@ def design_mounting(
     iterations, within = 0, True
     for _ in range(_SPEED_ROUNDS):
         results, used = _solve(
-            objective, data, limits, starts, jnp.asarray(scale), jnp.asarray(betas)
+            objective, robust, data, limits, starts, jnp.asarray(scale), jnp.asarray(betas)
         )
         results = jax.tree.map(np.asarray, results)
         # the best of the starts' optima (converged ones first)
@@ -597,55 +635,89 @@ def design_mounting(
                 "the motion and the limits."
             )
         a = np.exp(result.x)
-        designed = _mounted(params, jnp.asarray(a))
-        exact = jax.tree.map(np.asarray, measure(designed, motion, sim.t, sim.phi, sim.phi_dot))
+        exact = [
+            jax.tree.map(
+                np.asarray,
+                measure(_mounted(p, jnp.asarray(a)), motion, run.t, run.phi, run.phi_dot),
+            )
+            for p, run, _, _ in rows
+        ]
+        worst = _worst(exact)
         if max_stroke_speed is None:
             break
         # the limit holds at the samples; tighten it there by the continuous peak's excess
-        excess = float(exact.peak_stroke_speed) / max_stroke_speed
+        excess = worst["peak_stroke_speed"] / max_stroke_speed
         within = excess <= 1 + _SPEED_RTOL
         if within:
             break
         limits = eqx.tree_at(lambda m: m.inv_max_speed, limits, limits.inv_max_speed * excess)
         starts = np.concatenate([result.x[None], starts[1:]])
-    reports = _reports(data, limits, result, a, scale, limit_values, bounds, exact, objective)
-    values = {
-        "peak": float(exact.peak_rod_force),
-        "rms": float(exact.rms_rod_force),
-        "speed": float(exact.peak_stroke_speed),
-    }
+    reports = _reports(data, limits, result, a, scale, limit_values, bounds, worst)
+    fields = {"peak": "peak_rod_force", "rms": "rms_rod_force", "speed": "peak_stroke_speed"}
+    each = np.array([float(getattr(m, fields[objective])) for m in exact])
+    per_stiffness = {}
+    if samples_of:
+        per_stiffness = {"stiffness": tuple(float(p.stiffness) for p in samples_of)}
+        for name in ("peak_rod_force", "rms_rod_force", "peak_stroke_speed", "peak_power"):
+            per_stiffness[name] = tuple(float(getattr(m, name)) for m in exact)
     return MountingDesign(
         a1=float(a[0]),
         a2=float(a[1]),
         objective=objective,
-        objective_value=values[objective],
-        peak_force=values["peak"],
-        rms_force=values["rms"],
-        peak_power=float(exact.peak_power),
-        peak_stroke_speed=values["speed"],
-        cylinder_length_min=float(exact.length_min),
-        cylinder_length_max=float(exact.length_max),
-        stroke_ratio=float(exact.length_max / exact.length_min),
-        sin_psi_min=float(exact.sin_psi_min),
+        objective_value=float(np.max(each) if robust == "max" else np.mean(each)),
+        peak_force=worst["peak_rod_force"],
+        rms_force=worst["rms_rod_force"],
+        peak_power=worst["peak_power"],
+        peak_stroke_speed=worst["peak_stroke_speed"],
+        cylinder_length_min=worst["length_min"],
+        cylinder_length_max=worst["length_max"],
+        stroke_ratio=worst["length_max"] / worst["length_min"],
+        sin_psi_min=worst["sin_psi_min"],
         constraints=reports,
-        smoothing_bound=0.0 if objective == "rms" else float(np.log(n_values) / betas[-1]),
+        smoothing_bound=0.0 if len(targets) == 1 else float(np.log(n_values) / betas[-1]),
         converged=int(result.status) == Status.CONVERGED and within,
         iterations=int(iterations),
         outer_iterations=int(result.outer_iterations),
-        params=designed,
+        params=_mounted(params, jnp.asarray(a)),
         given=params,
         motion=motion,
         simulation=sim,
+        robust=robust if samples_of else None,
+        per_stiffness=per_stiffness,
     )
 
 
-def _reports(data, limits, result, a, scale, limit_values, bounds, exact, objective):
+def _worst(exact) -> dict:
+    """The worst of each stiffness's measures at the design: the largest peaks and RMS
+    values and the extreme lengths."""
+    largest = ("peak_rod_force", "rms_rod_force", "peak_stroke_speed", "peak_power", "length_max")
+    out = {name: max(float(getattr(m, name)) for m in exact) for name in largest}
+    for name in ("length_min", "sin_psi_min"):
+        out[name] = min(float(getattr(m, name)) for m in exact)
+    return out
+
+
+def _stiffness_sample(params, stiffness, robust: str) -> list:
+    """The `BoomParameters` of each stiffness of the sample (none: `[]`)."""
+    if robust not in ROBUST:
+        raise ParameterError(f"robust must be one of {ROBUST}, got {robust!r}.")
+    if stiffness is None:
+        return []
+    values = np.atleast_1d(np.asarray(stiffness, dtype=float))
+    if values.ndim != 1 or values.size == 0 or not np.all(np.isfinite(values) & (values > 0)):
+        raise ParameterError(
+            f"stiffness must be one or more positive values in N/m, got {format_value(values)}."
+        )
+    return [eqx.tree_at(lambda p: p.stiffness, params, jnp.asarray(c)) for c in values]
+
+
+def _reports(data, limits, result, a, scale, limit_values, bounds, worst):
     """A `MountingConstraint` per constraint set: margins from the exact measures, multipliers
     as $\\partial f^*/\\partial q = $ `scale` $\\nu\\,\\partial g/\\partial q$."""
     min_length, max_length, max_ratio, min_sin_psi, max_speed = limit_values
     nu = result.inequality_multipliers
     g = np.asarray(_constraints(data, limits, jnp.asarray(result.x)))
-    l_min, l_max = float(exact.length_min), float(exact.length_max)
+    l_min, l_max = worst["length_min"], worst["length_max"]
     ratio = l_max / l_min
     reports = []
 
@@ -676,9 +748,9 @@ def _reports(data, limits, result, a, scale, limit_values, bounds, exact, object
         )
     if max_speed is not None:
         mult = float(-scale * np.sum(nu[7:] * (g[7:] + 1)) / max_speed)
-        peak = float(exact.peak_stroke_speed)
+        peak = worst["peak_stroke_speed"]
         add("max_stroke_speed", peak, max_speed, max_speed - peak, np.max(g[7:]), mult)
-    sin_min = float(exact.sin_psi_min)
+    sin_min = worst["sin_psi_min"]
     reports.append(
         MountingConstraint("min_sin_psi", sin_min, min_sin_psi, sin_min - min_sin_psi, False, 0.0)
     )

@@ -207,14 +207,16 @@ def test_the_power_does_not_depend_on_the_mounts(reference):
 
 
 def _data(n=50):
-    """Design data of a made-up motion: psi, psi' and M as smooth functions of time."""
+    """Design data of a made-up motion in two rows (as of two stiffnesses): psi, psi' and M
+    as smooth functions of time."""
     s = np.linspace(0.0, 1.0, n)
+    wobble = np.stack([np.zeros(n), 0.01 * np.sin(40 * s)])
     return mounting._Data(
         params=jboom.BoomParameters(),
-        psi=jnp.asarray(0.8 + 0.6 * s**2 * (3 - 2 * s)),
-        psi_dot=jnp.asarray(3.6 * s * (1 - s)),
-        torque=jnp.asarray(3e4 + 2e4 * np.sin(5 * s)),
-        weight=jnp.full(n, 1.0 / n),
+        psi=jnp.asarray(0.8 + 0.6 * s**2 * (3 - 2 * s) + wobble),
+        psi_dot=jnp.asarray(3.6 * s * (1 - s) + 40 * wobble),
+        torque=jnp.asarray(np.broadcast_to(3e4 + 2e4 * np.sin(5 * s), (2, n))),
+        weight=jnp.full((2, n), 1.0 / n),
         cos_min=jnp.asarray(math.cos(1.4)),
         cos_max=jnp.asarray(math.cos(0.8)),
     )
@@ -229,17 +231,18 @@ def test_force_times_stroke_speed_is_torque_times_psi_rate():
         expected_speed = a[0] * a[1] * np.sin(psi) * np.asarray(data.psi_dot) / length
         np.testing.assert_allclose(speed, expected_speed, rtol=1e-12)
         np.testing.assert_allclose(force * speed, data.torque * data.psi_dot, rtol=1e-12)
-        assert float(l_min) == pytest.approx(length.min(), rel=1e-12)
-        assert float(l_max) == pytest.approx(length.max(), rel=1e-12)
+        ends = np.sqrt(a[0] ** 2 + a[1] ** 2 - 2 * a[0] * a[1] * np.cos([0.8, 1.4]))
+        np.testing.assert_allclose([l_min, l_max], ends, rtol=1e-12)  # the data's psi range
 
 
+@pytest.mark.parametrize("robust", mounting.ROBUST)
 @pytest.mark.parametrize("objective", mounting.OBJECTIVES)
-def test_objective_gradients_match_finite_differences(objective):
+def test_objective_gradients_match_finite_differences(objective, robust):
     data = _data()
-    beta = 1e-3 if objective == "peak" else 50.0
+    beta = {"peak": 1e-3, "rms": 1e-3, "speed": 50.0}[objective]
 
     def f(a):
-        return mounting._objective(objective, data, a, beta)
+        return mounting._objective(objective, robust, data, a, beta)
 
     a = np.array([0.7, 0.9])
     grad = np.asarray(jax.grad(f)(jnp.asarray(a)))

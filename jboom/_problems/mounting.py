@@ -65,6 +65,8 @@ __all__ = ["OBJECTIVES", "ROBUST", "MountingConstraint", "MountingDesign", "desi
 
 #: The objectives of `design_mounting`.
 OBJECTIVES = DESIGN_OBJECTIVES
+#: The stiffnesses of a robust design's sample over `stiffness_range`.
+STIFFNESS_POINTS = 5
 #: How a robust design combines the objective over a stiffness sample.
 ROBUST = ("mean", "max")
 #: Units of the objectives.
@@ -356,22 +358,22 @@ def _on_grid(objective: str, robust: str, data: _Data, limits: _Limits, x):
 # -- checks -------------------------------------------------------------------------------
 
 
-def _bounds(name: str, bounds) -> tuple[float, float]:
+def _bounds(name: str, bounds, unit: str = "m") -> tuple[float, float]:
     try:
         lo, hi = (float(b) for b in bounds)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"{name} must be two numbers LO HI (m), got {format_value(bounds)}."
+            f"{name} must be two numbers LO HI ({unit}), got {format_value(bounds)}."
         ) from None
     if not (np.isfinite(lo) and np.isfinite(hi) and lo > 0):
         raise ParameterError(
-            f"{name} must be finite with LO > 0, got LO={format_value(lo, 'm')}, "
-            f"HI={format_value(hi, 'm')}. Give positive mounting distances."
+            f"{name} must be finite with LO > 0, got LO={format_value(lo, unit)}, "
+            f"HI={format_value(hi, unit)}. Give positive values."
         )
     if lo >= hi:
         raise ParameterError(
-            f"{name}: LO={format_value(lo, 'm')} must be below HI={format_value(hi, 'm')}. "
-            "Give the bounds in increasing order (a fixed mount: a narrow interval)."
+            f"{name}: LO={format_value(lo, unit)} must be below HI={format_value(hi, unit)}. "
+            "Give the bounds in increasing order (a fixed value: a narrow interval)."
         )
     return lo, hi
 
@@ -525,6 +527,7 @@ def design_mounting(
     smoothing: float = 1e-6,
     stiffness=None,
     robust: str = "mean",
+    stiffness_range=None,
 ) -> MountingDesign:
     """The cylinder's mounting $(a_1, a_2)$ that minimises `objective` for a boom-mode motion
     (see the module's docstring for the maths).
@@ -548,7 +551,8 @@ def design_mounting(
     - `smoothing`: the smooth maximum's error bound, relative to the start's peak.
     - `stiffness`: optional, a sample of base stiffnesses $c$ (N/m) for a robust design: the
       motion is simulated at each, the objective is their mean (`robust="mean"`) or their
-      smooth maximum (`robust="max"`), and the limits hold at every one.
+      smooth maximum (`robust="max"`), and the limits hold at every one;
+      `stiffness_range` `(LO, HI)`: instead, `STIFFNESS_POINTS` log-spaced values in it.
 
     **Returns:** a `MountingDesign`. Raises `ParameterError` for bad limits, `GeometryError`
     where the motion makes eq. (3) singular or no mounting in the bounds meets the limits, and
@@ -570,6 +574,11 @@ def design_mounting(
     frame_start = problem.frame_start if frame_start is None else frame_start
     motion = _problem_motion(problem, params) if motion is None else motion
 
+    if stiffness_range is not None:
+        if stiffness is not None:
+            raise ParameterError("give stiffness or stiffness_range, not both.")
+        low, high = _bounds("stiffness_range", stiffness_range, "N/m")
+        stiffness = np.geomspace(low, high, STIFFNESS_POINTS)
     samples_of = _stiffness_sample(params, stiffness, robust)
     n_save = max(save_points_for(p, motion.duration) for p in (params, *samples_of))
     sim = _simulated(params, motion, frame_start, n_save)

@@ -600,6 +600,30 @@ OPTIONS: dict[str, Option] = {
         ),
         _design_limit("max_stroke_speed", "Greatest stroke speed |L'| (pump flow)", "m/s"),
         Option(
+            "stiffness_range",
+            tuple,
+            None,
+            "design",
+            "A robust design over 5 log-spaced base stiffnesses c in LO..HI (the motion's "
+            "frame simulated at each; the limits hold at every one)",
+            unit="N/m",
+            low=0.0,
+            low_open=True,
+            optional=True,
+            none="the problem's stiffness alone",
+            commands=("design",),
+        ),
+        Option(
+            "robust",
+            str,
+            "mean",
+            "design",
+            "How a robust design combines the objective over the stiffnesses: their mean or "
+            "their (smooth) maximum",
+            choices=("mean", "max"),
+            commands=("design",),
+        ),
+        Option(
             "chunk_size",
             int,
             64,

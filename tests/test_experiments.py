@@ -106,3 +106,16 @@ def test_validation_table_quick(tmp_path):
     assert table.startswith("<!-- validation:begin -->") and table.count("| pass |") == len(
         report["rows"]
     )
+
+
+def test_mounting_figures_smoke(tmp_path):
+    """experiments/mounting_figures.py in SMOKE mode: the two figures, and an optimum with
+    both length limits active whose peak rod force is below that of the paper's mountings
+    that meet the limits."""
+    out = tmp_path / "mounting"
+    _run("mounting_figures.py", "--out", str(out), tmp_path=tmp_path)
+    assert {"mounting_fig8.png", "mounting_map.png"} <= {p.name for p in out.iterdir()}
+    (summary,) = json.loads((out / "results.json").read_text())
+    assert summary["converged"]
+    assert set(summary["active_constraints"]) == {"min_length", "max_length"}
+    assert summary["peak_force"] < summary["fig8_0.5_1"]["peak_force"]  # Fig. 8a meets them

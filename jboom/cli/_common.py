@@ -179,6 +179,16 @@ def _click_option(option: Option, command: str):
             callback=lambda ctx, param, value: parse_weights(value, command == "sweep"),
             help=help_text,
         )
+    if option.kind is tuple:
+        return click.option(
+            option.flag,
+            option.name,
+            type=float,
+            nargs=2,
+            default=None,
+            metavar="LO HI",
+            help=help_text,
+        )
     if command == "sweep" and option.sweep in ("axis", "group"):
         kind = str  # a value, a range or a list: read by the sweep's axes
     elif option.choices:

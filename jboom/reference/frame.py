@@ -181,6 +181,18 @@ def _psi_rate(d):
     return lambda t: d.alpha(t, 1) - d.phi_dot(t)
 
 
+def _stroke_speed(d):
+    """The cylinder's stroke speed $\\dot L = a_1 a_2 \\sin\\psi\\,\\dot\\psi / L$ (m/s)."""
+
+    def speed(t):
+        q = d.psi(t)
+        return (
+            A1 * A2 * np.sin(q) * _psi_rate(d)(t) / np.sqrt(A1**2 + A2**2 - 2 * A1 * A2 * np.cos(q))
+        )
+
+    return speed
+
+
 def _psi_reversal(d):
     """The largest backward travel of psi against its overall direction (rad)."""
     forward = np.sign(d.psi(d.T) - d.psi(0.0)) * turning_values(d.psi, _psi_rate(d), d.T)
@@ -202,8 +214,12 @@ _EXTREMES = {
     "torque_rate": lambda d: (d.torque_rate, None),
     "rod_force": lambda d: (d.rod_force, None),
     "deflection": lambda d: (d.deflection, None),
+    "stroke_speed": lambda d: (_stroke_speed(d), None),
+    "power": lambda d: (lambda t: d.torque(t) * _psi_rate(d)(t), None),
 }
 _QUANTITIES = {
+    "peak_stroke_speed": lambda d, x: _peak(x("stroke_speed")),
+    "peak_power": lambda d, x: _peak(x("power")),
     "rms_torque": lambda d, x: _rms(d.torque, d.T),
     "peak_torque": lambda d, x: _peak(x("torque")),
     "torque_min": lambda d, x: x("torque")[0],

@@ -117,6 +117,32 @@ def output_options(default: Path, help_text: str):
     return decorate
 
 
+def result_options(command: str):
+    """A decorator adding the options of a command that writes one result folder: `--config`,
+    `--out DIR` (default `results/COMMAND`) with `--overwrite`, `--json` and `--no-plots`."""
+
+    def decorate(function):
+        function = click.option("--no-plots", is_flag=True, help="Do not draw figures.")(function)
+        function = click.option(
+            "--json", "as_json", is_flag=True, help="Print a JSON summary on stdout."
+        )(function)
+        function = output_options(
+            Path("results") / command,
+            "Output folder, replaced as a whole when the run succeeds: it must be missing, "
+            f"empty, or hold a jboom {command} result and nothing else (else refused before "
+            "anything is computed; see --overwrite).",
+        )(function)
+        return click.option(
+            "--config",
+            "config_file",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="JSON or TOML file of option keys (docs/problem.md); command-line options "
+            "override it key by key, --weight term by term.",
+        )(function)
+
+    return decorate
+
+
 class Command(click.Command):
     """A click command that refuses an option given twice (click would keep the last value
     silently); repeatable options (`--weight`) check their own repeats."""

@@ -10,13 +10,11 @@ nothing written.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 
 from .._errors import JboomError, OptimizationError
 from .._io.folders import MANIFEST, check_output_folder, manifest_bytes
-from ._common import Command, command_values, configure_jax, fail, output_options, schema_options
+from ._common import Command, command_values, configure_jax, fail, result_options, schema_options
 
 #: The units of the summary's values.
 UNITS = {
@@ -37,21 +35,7 @@ UNITS = {
 
 @click.command(cls=Command)
 @schema_options("design")
-@click.option(
-    "--config",
-    "config_file",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="JSON or TOML file of option keys (docs/problem.md), the design's included; "
-    "command-line options override it key by key.",
-)
-@output_options(
-    Path("results/design"),
-    "Output folder, replaced as a whole when the run succeeds: it must be missing, empty, or "
-    "hold a jboom design result and nothing else (else refused before anything is "
-    "computed; see --overwrite).",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-@click.option("--no-plots", is_flag=True, help="Do not draw figures.")
+@result_options("design")
 def design(config_file, out, overwrite, as_json, no_plots, **options):
     """Design the cylinder's mounts a1 (boom) and a2 (frame) for the optimal motion of the
     problem: minimise the peak or RMS rod force (eq. 3) or the peak stroke speed, within

@@ -12,7 +12,6 @@ in `validate.py`.
 from __future__ import annotations
 
 import threading
-from pathlib import Path
 
 import click
 
@@ -23,7 +22,7 @@ from ._common import (
     command_values,
     configure_jax,
     fail,
-    output_options,
+    result_options,
     schema_options,
 )
 from .design import design
@@ -39,21 +38,7 @@ def main() -> None:
 
 @main.command(cls=Command)
 @schema_options("optimize")
-@click.option(
-    "--config",
-    "config_file",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="JSON or TOML file of option keys (docs/problem.md); command-line options "
-    "override it key by key, --weight term by term.",
-)
-@output_options(
-    Path("results/optimize"),
-    "Output folder, replaced as a whole when the run succeeds: it must be missing, empty, or "
-    "hold a jboom optimize result and nothing else (else refused before anything is "
-    "computed; see --overwrite).",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-@click.option("--no-plots", is_flag=True, help="Do not draw figures.")
+@result_options("optimize")
 def optimize(config_file, out, overwrite, as_json, no_plots, **options):
     """Optimize the boom's motion for the minimum RMS drive torque (paper eq. 5), or for the
     torque-rate criterion (--rate-weight) or a weighted sum of terms (--weight); with

@@ -31,6 +31,7 @@ __all__ = [
     "evaluate_piecewise",
     "evaluate_piecewise_derivatives",
     "gauss_legendre_nodes",
+    "projection_matrix",
     "taylor_matrix",
 ]
 
@@ -138,6 +139,25 @@ def design_matrix(x: np.ndarray, n_control: int, degree: int, derivative: int = 
     rows = np.arange(x.size)[:, None]
     basis[rows, first.reshape(-1)[:, None] + np.arange(p + 1)] = values.reshape(x.size, p + 1)
     return basis @ d
+
+
+@functools.cache
+def _projection_matrix_cached(n_from: int, n_to: int, degree: int) -> np.ndarray:
+    x = np.linspace(0.0, 1.0, 8 * max(n_from, n_to) + 1)
+    coarse = design_matrix(x, n_from, degree)
+    fine = design_matrix(x, n_to, degree)
+    matrix, *_ = np.linalg.lstsq(fine, coarse, rcond=None)
+    matrix.setflags(write=False)
+    return matrix
+
+
+def projection_matrix(n_from: int, n_to: int, degree: int) -> np.ndarray:
+    """Matrix $P$ (shape `(n_to, n_from)`) with $P c$ the control points of the spline with
+    `n_to` control points nearest, in least squares on a grid eight times finer than either
+    knot vector, to the spline of `c` with `n_from`. Where the knots of `n_from` are among
+    those of `n_to` (e.g. `n_to - degree` a multiple of `n_from - degree`) the first space
+    lies in the second and $P$ is exact knot insertion: the same curve, to round-off."""
+    return _projection_matrix_cached(int(n_from), int(n_to), int(degree))
 
 
 @functools.cache

@@ -12,12 +12,16 @@ import json
 from collections.abc import Mapping
 
 from .._errors import ParameterError
-from .schema import OPTIONS, check_keys, load_config_file, options_for
+from .schema import OPTIONS, RTOL_FLOOR, check_keys, load_config_file, options_for
 
 # The model objects are built on demand (the imports are inside the methods), so that reading
 # and checking options does not import JAX: the CLI configures JAX first.
 
-__all__ = ["Problem"]
+__all__ = ["AUTO_START", "Problem"]
+
+#: The first number of control points that the automatic choice of `n_control` tries (or
+#: the smallest the spline space allows, if more).
+AUTO_START = 20
 
 
 class Problem:
@@ -30,9 +34,10 @@ class Problem:
     SI. Checked at construction: each value against its option's type and range, then the
     options together (the model objects are built once, which runs their checks).
 
-    Defaults that depend on the mode: in cylinder mode `frame_start` is `"equilibrium"` and
-    `n_control` is `None` (the cylinder-mode resolution of `jboom.optimize_cylinder_motion`)
-    unless given. `None` for `boom_inertia`/`frame_inertia` means $J_1 = m_1 l_1^2/3$,
+    `n_control` `None` (the default): in boom mode `jboom.optimize` chooses it from `rtol`
+    (`jboom._studies.refine`), starting from `space()`'s `AUTO_START` control points; in
+    cylinder mode it is the cylinder-mode resolution of `jboom.optimize_cylinder_motion`.
+    Defaults that depend on the mode: in cylinder mode `frame_start` is `"equilibrium"`. `None` for `boom_inertia`/`frame_inertia` means $J_1 = m_1 l_1^2/3$,
     $J_2 = m_2 l_2^2/3$, for `frame_gravity_arm` $l_2$ as the paper writes (2b); for a bound
     `max_*`, no bound; for `gtol`, 1e-8, or 1e-6 when a term needs the simulation (the
     optimum's value is then within $\\lambda^2/2 \\approx 5\\cdot10^{-13}$ of the loss, below
@@ -122,8 +127,18 @@ class Problem:
     def _check(self):
         if self.mode == "cylinder":
             self._check_cylinder_mode()
-        elif self.n_control is None:
-            raise ParameterError("n_control must be an integer in boom mode, got None.")
+        for name in ("rtol", "curve_rtol"):
+            if self._values[name] < RTOL_FLOOR:
+                raise ParameterError(
+                    f"{name} = {self._values[name]:g} is below what float64 can reach: the "
+                    f"achievable floor is {RTOL_FLOOR:g} (round-off of the criterion's "
+                    f"quadrature and of the optima it compares). Give {name} >= {RTOL_FLOOR:g}."
+                )
+        if self.n_control is not None and self.n_control > self.max_n_control:
+            raise ParameterError(
+                f"n_control = {self.n_control} exceeds max_n_control = {self.max_n_control}; "
+                "raise --max-n-control or give fewer control points."
+            )
         # Build the model objects once to run their checks now, before any work is done.
         self.parameters()
         self.manoeuvre()
@@ -164,18 +179,24 @@ class Problem:
 
         return Manoeuvre(**self._si("manoeuvre", overrides))
 
-    def space(self):
-        """The `SplineSpace` of $\\alpha$ (in cylinder mode without `n_control`, the default
-        resolution of `jboom._problems.cylinder.default_alpha_space`, with these ends and
-        monotone)."""
-        from .._motion.trajectory import SplineSpace
+    def space(self, n_control: int | None = None):
+        """The `SplineSpace` of $\\alpha$ with `n_control` control points (default: this
+        problem's; without one, in boom mode the first one the automatic choice tries,
+        `AUTO_START` or the smallest the degree and ends allow, and in cylinder mode the
+        default resolution of `jboom._problems.cylinder.default_alpha_space`), with these
+        ends and monotone."""
+        from .._motion.trajectory import END_CONDITIONS, SplineSpace
 
         options = dict(degree=self.degree, ends=self.ends, monotone=self.monotone)
-        if self.n_control is None:
+        n_control = self.n_control if n_control is None else n_control
+        if n_control is None and self.mode == "cylinder":
             from .cylinder import default_alpha_space
 
             return default_alpha_space(self.parameters(), self.duration, **options)
-        return SplineSpace(n_control=self.n_control, **options)
+        if n_control is None:
+            smallest = max(self.degree + 1, 2 * END_CONDITIONS[self.ends] + 1)
+            n_control = max(AUTO_START, smallest)
+        return SplineSpace(n_control=n_control, **options)
 
     def criterion(self, params=None, duration=None, steps_per_period: int = 20):
         """The `WeightedCriterion`: its simulated terms use equal steps, `steps_per_period`

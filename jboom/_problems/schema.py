@@ -39,6 +39,7 @@ __all__ = [
     "FRAME_STARTS",
     "MODES",
     "OPTIONS",
+    "RTOL_FLOOR",
     "SECTIONS",
     "TERM_NAMES",
     "Option",
@@ -78,6 +79,13 @@ FRAME_SOLVERS = ("dopri8", "duhamel")
 CONSTRAINT_METHODS = ("auto", "augmented_lagrangian", "sqp")
 #: Terms of the weighted criterion (the keys of `jboom.TERMS`).
 TERM_NAMES = ("torque", "torque_rate", "deflection", "residual", "peak_rod_force", "rms_rod_force")
+
+#: The smallest relative tolerance (`rtol`, `curve_rtol`) float64 can meet: about 5e4 times
+#: its machine epsilon. The criterion is a sum of about a thousand quadrature terms, the
+#: optima of two spline spaces agree only to the optimizer's convergence, and the frame's
+#: Dopri8 tolerance (a hundredth of `rtol`) stays above its round-off; the differences an
+#: estimate is made of are then at least ten times their round-off.
+RTOL_FLOOR = 1e-11
 
 _UNSET = object()
 
@@ -346,13 +354,23 @@ OPTIONS: dict[str, Option] = {
         Option(
             "n_control",
             int,
-            20,
+            None,
             "spline",
-            "Number of B-spline control points; the minimum follows degree and ends",
+            "Number of B-spline control points (the minimum follows degree and ends); given, "
+            "it is fixed and the discretisation error only reported",
             low=2,
             optional=True,
-            cylinder_default=None,
-            none="resolves the frame's period (jboom.optimize_cylinder_motion)",
+            none="auto: chosen from rtol (boom mode, docs/accuracy.md; jboom sweep: 20); "
+            "cylinder mode: resolves the frame's period (jboom.optimize_cylinder_motion)",
+        ),
+        Option(
+            "max_n_control",
+            int,
+            200,
+            "spline",
+            "Cap on the control points that the automatic choice of n_control may reach",
+            low=2,
+            sweep="no",
         ),
         Option(
             "degree",
@@ -492,6 +510,30 @@ OPTIONS: dict[str, Option] = {
             "equal Dopri8 steps (diffrax), or the end state by variation of constants "
             "(duhamel: boom mode, residual as the only simulated term; docs/criteria.md)",
             choices=FRAME_SOLVERS,
+        ),
+        Option(
+            "rtol",
+            float,
+            1e-8,
+            "numerics",
+            "Relative tolerance of the reported criterion (discretisation and simulation "
+            "error estimates; docs/accuracy.md)",
+            low=0.0,
+            low_open=True,
+            noun="relative tolerance",
+            sweep="no",
+        ),
+        Option(
+            "curve_rtol",
+            float,
+            3e-6,
+            "numerics",
+            "Target of the reported curves' errors (alpha, M, phi, F1 as fractions of their "
+            "peaks), met as far as max_n_control allows (docs/accuracy.md)",
+            low=0.0,
+            low_open=True,
+            noun="relative tolerance",
+            sweep="no",
         ),
         Option("max_iterations", int, 200, "numerics", "Optimizer iteration cap", low=1),
         Option(

@@ -167,12 +167,23 @@ def integrate_frame(
     t1,
     ts,
     settings: SimulationSettings = SimulationSettings(),
+    tolerance_scale=None,
 ):
-    """Integrate (2b) driven by the torque `torque_fn(t)` from `y0 = (phi, phi_dot)`.
+    """Integrate (2b) driven by the torque `torque_fn(t)` from `y0 = (phi, phi_dot)`
+    (`tolerance_scale`: see `integrate`).
 
     Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
     """
-    return integrate(frame_field(torque_fn), y0, t0, t1, settings, args=params, ts=ts)
+    return integrate(
+        frame_field(torque_fn),
+        y0,
+        t0,
+        t1,
+        settings,
+        args=params,
+        ts=ts,
+        tolerance_scale=tolerance_scale,
+    )
 
 
 def _stage_evaluator(motion):
@@ -209,11 +220,14 @@ def simulate(
     settings: SimulationSettings = SimulationSettings(),
     hold: float = 0.0,
     n_hold: int = 501,
+    tolerance_scale=None,
 ) -> Simulation:
     """Simulate both equations in boom-angle mode on `n_save` equally spaced times in [0, T].
 
     With `hold` $H > 0$ (s) the simulation continues on $(T, T + H]$ (`n_hold` more equally
     spaced times) with the boom held at $\\alpha_T$ by the static torque $S\\cos\\alpha_T$.
+    `tolerance_scale` (an array, `None`: 1) multiplies the adaptive controller's tolerances:
+    a tighter twin of a simulation on the same grid estimates its error.
 
     Jitted (`frame_start`, `n_save`, `settings`, `hold` and `n_hold` are static);
     `vmap`/`grad`-friendly. It does not raise on solver failure (so that it can run under
@@ -224,7 +238,7 @@ def simulate(
     phi_start = frame_initial_angle(params, motion(0.0), frame_start)
     y0 = (phi_start, jnp.zeros_like(phi_start))
     sol = integrate_frame(
-        params, boom_torque_along(params, motion), y0, 0.0, duration, ts, settings
+        params, boom_torque_along(params, motion), y0, 0.0, duration, ts, settings, tolerance_scale
     )
     phi, phi_dot = sol.ys
     alpha = motion(ts, 0)
@@ -243,6 +257,7 @@ def simulate(
             duration + hold,
             t_hold,
             settings,
+            tolerance_scale,
         )
         ts = jnp.concatenate([ts, t_hold])
         phi = jnp.concatenate([phi, sol_hold.ys[0]])

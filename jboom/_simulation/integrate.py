@@ -221,6 +221,7 @@ def integrate(
     looped: bool = False,
     norm=None,
     save_start: bool = False,
+    tolerance_scale=None,
 ):
     """Integrate $\\dot y = $ `field(t, y, args)` from `y0` over $[t_0, t_1]$: the one call of
     `diffrax.diffeqsolve` in jboom.
@@ -237,6 +238,9 @@ def integrate(
       `RecursiveCheckpointAdjoint` (reverse-differentiable).
     - `looped`: run `"dopri8"` as `diffrax.Dopri8` (stages in a loop: a smaller program).
     - `norm`: the adaptive controller's error norm (default diffrax's RMS norm).
+    - `tolerance_scale`: a factor (an array: it may differ between the lanes of a `vmap`) on
+      the adaptive controller's `rtol` and `atol`, e.g. a tighter twin of a simulation for
+      its error estimate; `None`: 1.
 
     **Returns:** diffrax's `Solution`, with `throw=False` (check `sol.result`).
     """
@@ -252,7 +256,10 @@ def integrate(
         max_steps = settings.max_steps + 2  # round-off may add one sliver of a step at t1
     if n_steps is None:
         options = {} if norm is None else {"norm": norm}
-        controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, **options)
+        scale = 1.0 if tolerance_scale is None else tolerance_scale
+        controller = diffrax.PIDController(
+            rtol=settings.rtol * scale, atol=settings.atol * scale, **options
+        )
         dt0, max_steps = None, settings.max_steps
     else:
         controller = diffrax.ConstantStepSize()

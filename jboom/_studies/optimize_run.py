@@ -7,7 +7,6 @@ import dataclasses
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._criteria.constraints import check_feasible
@@ -31,6 +30,7 @@ from .._simulation.frame import (
     simulate,
 )
 from .._simulation.measures import Measures, measure, save_points_for
+from . import refine
 
 __all__ = ["OptimizeRun", "optimize"]
 
@@ -121,50 +121,123 @@ def _refinement(params, duration, n_save: int) -> int:
     return max(1, math.ceil((needed - 1) / (n_save - 1)))
 
 
-def _simulate_and_measure(params, motion, frame_start: str, n_save: int, settings):
-    """One simulation on the grid of `n_save` points refined for `measure`, and the measures;
-    returns the simulation on the fine grid, its refinement factor and the measures."""
-    factor = _refinement(params, motion.duration, n_save)
-    simulation = simulate(
-        params, motion, frame_start=frame_start, n_save=(n_save - 1) * factor + 1, settings=settings
-    )
-    return (
-        simulation,
-        factor,
-        measure(params, motion, simulation.t, simulation.phi, simulation.phi_dot),
-    )
-
-
 def _every(simulation: Simulation, factor: int) -> Simulation:
     """Every `factor`-th time of a simulation held in NumPy arrays."""
     return jax.tree.map(lambda x: x[::factor] if np.ndim(x) == 1 else x, simulation)
 
 
-def _compile_ahead(params, manoeuvre, space, config: Problem, settings):
-    """Run the simulation and the measures once on a stand-in motion of the optimum's shape
-    (a linear ramp of control points, built in NumPy: no eager JAX operations to compile),
-    only to get them compiled. Started in a thread while the optimizer compiles: XLA releases
-    the GIL while it compiles, so a cold run compiles both programs on two cores at once.
-    Whatever goes wrong here is repeated, and reported, by the real call."""
-    ramp = np.linspace(float(manoeuvre.alpha_start), float(manoeuvre.alpha_end), space.n_control)
-    start = BoomMotion(jnp.asarray(ramp), manoeuvre.duration, space.degree)
-    jax.block_until_ready(
-        _simulate_and_measure(params, start, config.frame_start, config.n_save, settings)
-    )
+class _Solver:
+    """The solves of one run at a number of control points, each warm-started from a motion
+    (`jboom._studies.refine.free_start`), with the run's problem fixed."""
+
+    def __init__(self, config: Problem, params, manoeuvre, criterion, constraints):
+        self.config, self.params, self.manoeuvre = config, params, manoeuvre
+        self.criterion, self.constraints = criterion, constraints
+
+    def __call__(self, n_control: int, start: BoomMotion | None) -> OptimizationResult:
+        """The converged optimum with `n_control` points; raises `OptimizationError`."""
+        config = self.config
+        space = config.space(n_control)
+        result = self.solve(space, None if start is None else refine.free_start(space, start))
+        jax.block_until_ready(result)
+        if int(result.status) != Status.CONVERGED:
+            raise OptimizationError(
+                f"the optimizer did not converge in {config.max_iterations} iterations with "
+                f"{n_control} control points (status {Status(int(result.status)).name}, "
+                f"Newton decrement {float(result.decrement):.3g} > gtol "
+                f"{config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
+            )
+        return result
+
+    def solve(self, space, initial_free):
+        return optimize_motion(
+            self.params,
+            self.manoeuvre,
+            space,
+            self.criterion,
+            self.config.minimize_settings(),
+            initial_free,
+            constraints=self.constraints,
+            frame_start=self.config.frame_start,
+        )
+
+    def compile_check(self, n_fine: int, n_save: int, settings) -> None:
+        """Compile the simulations of the first level and its check (`n_fine` points) by
+        running them once on stand-in motions. Started in a thread while the optimizer
+        compiles its two solves: XLA releases the GIL while it compiles, so a cold run
+        compiles on two cores at once. Whatever goes wrong here is repeated, and reported,
+        by the real call."""
+        n_coarse = _first_count(self.config)
+        args = (self.config.frame_start, n_save, settings)
+        refine.compile_level(
+            self.params, self.manoeuvre, n_coarse, n_fine, self.config.degree, *args
+        )
+
+
+def _first_count(config: Problem) -> int:
+    """The first level's control points: the given `n_control`, else `config.space()`'s, or
+    fewer where its check would exceed `max_n_control` (but at least the smallest the spline
+    space allows)."""
+    n = config.space().n_control
+    if config.n_control is not None:
+        return n
+    smallest = max(config.degree + 1, 2 * config.space().n_fixed + 1)
+    return max(min(n, (config.max_n_control - config.degree) // 2 + config.degree), smallest)
+
+
+def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead=None):
+    """The level of `jboom._studies.refine`'s rule: `(result, check, simulations)` of the
+    reported level (`simulations` from `refine.simulate_level`)."""
+    params, degree = solver.params, config.degree
+    fixed = config.n_control is not None
+    n = _first_count(config)
+    coarse = solver(n, None)
+    q_criterion, q_curves = refine.prior_orders(degree, config.rate_weight > 0)
+    limit = (config.max_n_control - degree) // 2  # knot intervals whose check fits the cap
+    previous = None
+    while True:
+        fine = solver(refine.refined_count(n, degree), coarse.motion)
+        if ahead is not None:
+            ahead.exception()  # wait; a failure there shows again below, with a clear error
+            ahead = None
+        sims = refine.simulate_level(
+            params, coarse.motion, fine.motion, config.frame_start, n_save, settings
+        )
+        check = refine.check_level(coarse, fine, sims)
+        criterion_ok, curves_ok = check.meets(config.rtol, config.curve_rtol)
+        if fixed or (criterion_ok and curves_ok):
+            return coarse, check, sims
+        intervals = n - degree
+        errors = {"criterion": (check.criterion, config.rtol, q_criterion)}
+        errors.update({c: (e, config.curve_rtol, q_curves) for c, e in check.curves.items()})
+        wanted = refine.next_intervals(intervals, errors, previous)
+        if wanted > limit:
+            if criterion_ok or intervals >= limit:
+                if not criterion_ok:
+                    raise refine.refinement_failed(check, config.rtol, config.max_n_control)
+                return coarse, check, sims  # the curves: as far as the cap allows
+            wanted = limit
+        previous = {name: (intervals, e) for name, (e, _, _) in errors.items()}
+        n_next = wanted + degree
+        coarse = fine if n_next == fine.motion.n_control else solver(n_next, fine.motion)
+        n = n_next
 
 
 def optimize(config: Problem | None = None) -> OptimizeRun:
     """Solve `config` (a `jboom.Problem`; default: the paper's case) as `jboom optimize` does:
-    optimize the motion (boom or cylinder mode, with its criterion and constraints), simulate
-    both equations of motion on a grid fine enough for `jboom.measure`, check the result and
-    summarise it.
+    optimize the motion (boom or cylinder mode, with its criterion and constraints) with the
+    number of control points chosen from `config.rtol` (or the given `n_control`, checked;
+    `jboom._studies.refine`), simulate both equations of motion on a grid fine enough for
+    `jboom.measure`, check the result and summarise it.
 
     **Returns:** an `OptimizeRun`: `result` (the optimizer's `OptimizationResult`),
     `simulation` (the time histories), `summary` (the JSON summary of `jboom optimize --json`:
     criterion, RMS and peak torque, the extremes of the continuous solution, the residual
-    amplitude, convergence) and `arrays()` (what `arrays.npz` holds).
+    amplitude, convergence, the control points used and the estimated errors) and `arrays()`
+    (what `arrays.npz` holds).
 
-    Raises a `jboom.JboomError` naming the value and the fix on bad input or a failed solve.
+    Raises a `jboom.JboomError` naming the value and the fix on bad input, a failed solve, or
+    an error estimate above the tolerance that the rule cannot meet.
     """
     config = Problem() if config is None else config
     if config.n_save < 2:
@@ -175,40 +248,25 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
         return _run_cylinder(config)
     params = config.parameters()
     criterion = config.criterion()
-    manoeuvre, space = config.manoeuvre(), config.space()
+    manoeuvre = config.manoeuvre()
     constraints = config.constraints()
     if constraints is not None:  # infeasible bounds fail now, before anything compiles
         check_feasible(params, manoeuvre, constraints)
-    # diffrax's own Dopri8 (the same method as the default unrolled one, to round-off): one
-    # simulation runs here, and its program compiles faster.
-    settings = SimulationSettings(
-        solver="dopri8-diffrax", max_steps=step_limit(params, config.duration)
-    )
+    # diffrax's own Dopri8 (the same method as the default unrolled one, to round-off): the
+    # simulations run once, and their program compiles faster.
+    settings = refine.simulation_settings(config.rtol, step_limit(params, config.duration))
+    factor = _refinement(params, config.duration, config.n_save)
+    n_fine = (config.n_save - 1) * factor + 1
+    solver = _Solver(config, params, manoeuvre, criterion, constraints)
+    first = refine.refined_count(_first_count(config), config.degree)
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-        ahead = pool.submit(_compile_ahead, params, manoeuvre, space, config, settings)
-        result = optimize_motion(
-            params,
-            manoeuvre,
-            space,
-            criterion,
-            config.minimize_settings(),
-            constraints=constraints,
-            frame_start=config.frame_start,
-        )
-        jax.block_until_ready(result)
-        ahead.exception()  # wait; a failure there shows again below, with a clear error
-    if int(result.status) != Status.CONVERGED:
-        raise OptimizationError(
-            f"the optimizer did not converge in {config.max_iterations} iterations (status "
-            f"{Status(int(result.status)).name}, Newton decrement {float(result.decrement):.3g}"
-            f" > gtol {config.effective_gtol():g}). Raise --max-iterations, or loosen --gtol."
-        )
-    simulation, factor, measures = _simulate_and_measure(
-        params, result.motion, config.frame_start, config.n_save, settings
-    )
-    # NumPy from here on (eager JAX would compile every small operation: seconds when cold).
-    simulation, measures = jax.tree.map(np.asarray, (simulation, measures))
-    _check_run_simulation(simulation, settings, config)
+        ahead = pool.submit(solver.compile_check, first, n_fine, settings)
+        result, check, sims = _choose_level(config, solver, n_fine, settings, ahead)
+    simulation, _, tight, measures = sims
+    for lane in sims[:3]:
+        _check_run_simulation(lane, settings, config)
+    if check.simulation > config.rtol:
+        raise refine.simulation_failed(check, config.rtol)
     _check_run_geometry(params, simulation)
     simulation = _every(simulation, factor)
     summary = _summary(
@@ -220,9 +278,26 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
         iterations=int(result.iterations),
         decrement=None if result.violation is not None else float(result.decrement),
     )
+    summary.update(_accuracy_summary(config, check))
     if result.violation is not None:
         summary.update(_constraint_summary(config, result))
     return OptimizeRun(config, result, simulation, summary)
+
+
+def _accuracy_summary(config: Problem, check: refine.Check) -> dict:
+    """The control points used and the estimated relative errors (`jboom._studies.refine`)."""
+    _, curves_ok = check.meets(config.rtol, config.curve_rtol)
+    return {
+        "n_control": check.n_control,
+        "n_control_choice": "fixed" if config.n_control is not None else "auto",
+        "check_n_control": check.check_n_control,
+        "rtol": config.rtol,
+        "curve_rtol": config.curve_rtol,
+        "discretisation_error": check.criterion,
+        "trajectory_errors": dict(check.curves),
+        "trajectories_within_tolerance": bool(curves_ok),
+        "simulation_error": check.simulation,
+    }
 
 
 def _constraint_summary(config: Problem, result: OptimizationResult) -> dict:
@@ -297,6 +372,10 @@ def _summary(config, criterion, measures: Measures, *, criterion_value, residual
             "the move; monotone makes alpha monotone, not psi)",
             "phi_min": "deg",
             "peak_rod_force": "N",
+            "discretisation_error": "relative (the criterion's, estimated by the check solve "
+            "with check_n_control; docs/accuracy.md)",
+            "trajectory_errors": "fractions of each curve's peak (alpha, torque, phi, rod_force)",
+            "simulation_error": "fraction of phi's range (the frame integration's)",
             "constraints": "max_speed deg/s, max_torque N m, max_rod_force N",
             "violation": "residual_amplitude deg (residual_relative in static deflections "
             "S/(c l2^2)); speed deg/s, torque N m, rod_force N: excess over the bound on a "

@@ -186,15 +186,16 @@ def _first_count(config: Problem) -> int:
 
 
 def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead=None):
-    """The level of `jboom._studies.refine`'s rule: `(result, check, simulations)` of the
-    reported level (`simulations` from `refine.simulate_level`)."""
+    """The level of `jboom._studies.refine`'s rule: `(result, checks, simulations)` of the
+    reported level (`checks`: the `refine.Check` of each level tried, the reported one
+    last; `simulations` from `refine.simulate_level`)."""
     params, degree = solver.params, config.degree
     fixed = config.n_control is not None
     n = _first_count(config)
     coarse = solver(n, None)
     q_criterion, q_curves = refine.prior_orders(degree, config.rate_weight > 0)
     limit = (config.max_n_control - degree) // 2  # knot intervals whose check fits the cap
-    previous = None
+    previous, levels = None, []
     while True:
         fine = solver(refine.refined_count(n, degree), coarse.motion)
         if ahead is not None:
@@ -204,9 +205,10 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
             params, coarse.motion, fine.motion, config.frame_start, n_save, settings
         )
         check = refine.check_level(coarse, fine, sims)
+        levels.append(check)
         criterion_ok, curves_ok = check.meets(config.rtol, config.curve_rtol)
         if fixed or (criterion_ok and curves_ok):
-            return coarse, check, sims
+            return coarse, levels, sims
         intervals = n - degree
         errors = {"criterion": (check.criterion, config.rtol, q_criterion)}
         errors.update({c: (e, config.curve_rtol, q_curves) for c, e in check.curves.items()})
@@ -215,7 +217,7 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
             if criterion_ok or intervals >= limit:
                 if not criterion_ok:
                     raise refine.refinement_failed(check, config.rtol, config.max_n_control)
-                return coarse, check, sims  # the curves: as far as the cap allows
+                return coarse, levels, sims  # the curves: as far as the cap allows
             wanted = limit
         previous = {name: (intervals, e) for name, (e, _, _) in errors.items()}
         n_next = wanted + degree
@@ -261,7 +263,8 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
     first = refine.refined_count(_first_count(config), config.degree)
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         ahead = pool.submit(solver.compile_check, first, n_fine, settings)
-        result, check, sims = _choose_level(config, solver, n_fine, settings, ahead)
+        result, levels, sims = _choose_level(config, solver, n_fine, settings, ahead)
+    check = levels[-1]
     simulation, _, tight, measures = sims
     for lane in sims[:3]:
         _check_run_simulation(lane, settings, config)
@@ -278,14 +281,16 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
         iterations=int(result.iterations),
         decrement=None if result.violation is not None else float(result.decrement),
     )
-    summary.update(_accuracy_summary(config, check))
+    summary.update(_accuracy_summary(config, levels))
     if result.violation is not None:
         summary.update(_constraint_summary(config, result))
     return OptimizeRun(config, result, simulation, summary)
 
 
-def _accuracy_summary(config: Problem, check: refine.Check) -> dict:
-    """The control points used and the estimated relative errors (`jboom._studies.refine`)."""
+def _accuracy_summary(config: Problem, levels: list[refine.Check]) -> dict:
+    """The control points used, the estimated relative errors (`jboom._studies.refine`) and
+    the levels tried (control points, check, criterion and largest curve estimates)."""
+    check = levels[-1]
     _, curves_ok = check.meets(config.rtol, config.curve_rtol)
     return {
         "n_control": check.n_control,
@@ -297,6 +302,16 @@ def _accuracy_summary(config: Problem, check: refine.Check) -> dict:
         "trajectory_errors": dict(check.curves),
         "trajectories_within_tolerance": bool(curves_ok),
         "simulation_error": check.simulation,
+        "max_n_control": config.max_n_control,
+        "levels": [
+            {
+                "n_control": c.n_control,
+                "check_n_control": c.check_n_control,
+                "discretisation_error": c.criterion,
+                "trajectory_error": max(c.curves.values()),
+            }
+            for c in levels
+        ],
     }
 
 

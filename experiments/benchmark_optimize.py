@@ -3,10 +3,14 @@ paper's method (solve_bvp on the Euler-Poisson equation 8), for the same cases, 
 one run.
 
     python experiments/benchmark_optimize.py [--repeats 20] [--out results/benchmark] [--docs]
+        [--before PATH]
 
 Accuracy is matched: each method's RMS torque is compared with a tight-tolerance BVP solve
 (tol 1e-10 with a refined mesh), and the table reports both errors next to the timings.
-`--docs` rewrites the generated section of docs/performance.md from this run.
+`--docs` rewrites the generated section of docs/performance.md from this run. `--before PATH`
+(another checkout of jboom) also times cold `jboom optimize --json` processes of that checkout
+and of this one, interleaved, without a compilation cache: wall time and CPU time (user +
+system of the process and its threads), whose ratio a busy machine disturbs less.
 SMOKE=1 shrinks the repeats for the tests.
 """
 
@@ -16,6 +20,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -91,16 +96,47 @@ def bench_case(duration, repeats):
     }
 
 
-def _cli_once(env, *extra):
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _cli_once(env, *extra, cpu=False):
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "jboom.cli", "optimize", "--json"]
         cmd += ["--out", str(Path(tmp) / "out"), *extra]
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), _children_cpu()
         done = subprocess.run(cmd, capture_output=True, text=True, env=env)
-        elapsed = time.perf_counter() - start
+        elapsed, used = time.perf_counter() - start, _children_cpu() - start_cpu
     if done.returncode != 0:
         raise RuntimeError(f"jboom optimize failed: {done.stderr}")
-    return elapsed, json.loads(done.stdout)["rms_torque"]
+    summary = json.loads(done.stdout)
+    if cpu:
+        return elapsed, used, summary
+    return elapsed, summary["rms_torque"]
+
+
+def bench_before_after(before: Path, repeats):
+    """Cold `jboom optimize --json` (no compilation cache) of the checkout `before` and of
+    this one, interleaved: median wall and CPU times and their ratios."""
+    here = Path(__file__).resolve().parent.parent
+    base = dict(os.environ, JBOOM_NO_CACHE="1")
+    runs = {"before": [], "after": []}
+    for _ in range(repeats):
+        for label, root in (("before", before), ("after", here)):
+            env = dict(base, PYTHONPATH=str(Path(root).resolve()))
+            runs[label].append(_cli_once(env, cpu=True))
+    rows = {}
+    for label, done in runs.items():
+        rows[label] = {
+            "wall_s": statistics.median(r[0] for r in done),
+            "cpu_s": statistics.median(r[1] for r in done),
+            "runs_wall_s": [r[0] for r in done],
+            "runs_cpu_s": [r[1] for r in done],
+            "n_control": done[-1][2].get("n_control", 20),
+            "rms_torque": done[-1][2]["rms_torque"],
+        }
+    return rows
 
 
 def bench_cli(repeats):
@@ -185,6 +221,24 @@ def markdown(report) -> str:
     baseline = cli["no compilation cache"]["median_s"]
     for label, row in cli.items():
         lines.append(f"| {label} | {row['median_s']:.2f} s | {row['median_s'] / baseline:.2f} |")
+    if "before_after" in report:
+        rows = report["before_after"]
+        lines += [
+            "",
+            f"Cold `jboom optimize --json` without a cache, {len(rows['after']['runs_wall_s'])} "
+            "interleaved runs each: before (a checkout without the accuracy contract, 20 "
+            "control points and no check) and after (the check solve, the error estimates).",
+            "",
+            "| cold `jboom optimize --json` | n_control | median wall time | median CPU time |",
+            "|---|---|---|---|",
+        ]
+        for label, row in rows.items():
+            lines.append(
+                f"| {label} | {row['n_control']} | {row['wall_s']:.2f} s | {row['cpu_s']:.2f} s |"
+            )
+        wall = rows["after"]["wall_s"] / rows["before"]["wall_s"]
+        cpu = rows["after"]["cpu_s"] / rows["before"]["cpu_s"]
+        lines.append(f"| ratio after/before | | {wall:.2f} | {cpu:.2f} |")
     lines.append(END)
     return "\n".join(lines)
 
@@ -195,6 +249,7 @@ def main(argv=None):
     parser.add_argument("--cli-repeats", type=int, default=1 if SMOKE else 3)
     parser.add_argument("--out", type=Path, default=Path("results/benchmark"))
     parser.add_argument("--docs", action="store_true")
+    parser.add_argument("--before", type=Path, default=None)
     args = parser.parse_args(argv)
     report = {
         "machine": machine(),
@@ -202,6 +257,8 @@ def main(argv=None):
         "cases": [bench_case(T, args.repeats) for T in CASES],
         "cli": bench_cli(args.cli_repeats),
     }
+    if args.before is not None:
+        report["before_after"] = bench_before_after(args.before, max(args.cli_repeats, 1))
     table = markdown(report)
     write_directory(args.out, {"benchmark.json": json_bytes(report), "table.md": table.encode()})
     if args.docs:

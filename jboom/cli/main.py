@@ -110,6 +110,19 @@ def optimize(config_file, out, overwrite, as_json, no_plots, **options):
             f"in {s['iterations']} iterations; frame angle {s['phi_min']:.3f}..{s['phi_max']:.3f}"
             f" deg, residual vibration {s['residual_amplitude']:.4f} deg. Results in {out}/"
         )
+        if "discretisation_error" in s:
+            curves = max(s["trajectory_errors"].values())
+            note = (
+                ""
+                if s["trajectories_within_tolerance"]
+                else f" (above curve_rtol {s['curve_rtol']:g})"
+            )
+            click.echo(
+                f"{s['n_control']} control points ({s['n_control_choice']}, checked with "
+                f"{s['check_n_control']}): estimated relative errors: criterion "
+                f"{s['discretisation_error']:.1e}, curves {curves:.1e}{note}, simulation "
+                f"{s['simulation_error']:.1e} (docs/accuracy.md)."
+            )
 
 
 main.add_command(sweep)

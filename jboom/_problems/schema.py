@@ -529,7 +529,8 @@ OPTIONS: dict[str, Option] = {
             3e-6,
             "numerics",
             "Target of the reported curves' errors (alpha, M, phi, F1 as fractions of their "
-            "peaks), met as far as max_n_control allows (docs/accuracy.md)",
+            "peaks), pursued where a level below max_n_control is predicted to meet it "
+            "(docs/accuracy.md)",
             low=0.0,
             low_open=True,
             noun="relative tolerance",

@@ -210,16 +210,19 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         if fixed or (criterion_ok and curves_ok):
             return coarse, levels, sims
         intervals = n - degree
-        errors = {"criterion": (check.criterion, config.rtol, q_criterion)}
-        errors.update({c: (e, config.curve_rtol, q_curves) for c, e in check.curves.items()})
-        wanted = refine.next_intervals(intervals, errors, previous)
-        if wanted > limit:
-            if criterion_ok or intervals >= limit:
-                if not criterion_ok:
-                    raise refine.refinement_failed(check, config.rtol, config.max_n_control)
-                return coarse, levels, sims  # the curves: as far as the cap allows
-            wanted = limit
-        previous = {name: (intervals, e) for name, (e, _, _) in errors.items()}
+        criterion = {"criterion": (check.criterion, config.rtol, q_criterion)}
+        curves = {c: (e, config.curve_rtol, q_curves) for c, e in check.curves.items()}
+        wanted = 0
+        if not criterion_ok:
+            if intervals >= limit:
+                raise refine.refinement_failed(check, config.rtol, config.max_n_control)
+            wanted = min(refine.next_intervals(intervals, criterion, previous), limit)
+        if not curves_ok:  # pursued where the prediction reaches curve_rtol below the cap
+            for_curves = refine.next_intervals(intervals, curves, previous)
+            wanted = max(wanted, for_curves if for_curves <= limit else 0)
+        if wanted == 0:
+            return coarse, levels, sims
+        previous = {name: (intervals, e[0]) for name, e in {**criterion, **curves}.items()}
         n_next = wanted + degree
         coarse = fine if n_next == fine.motion.n_control else solver(n_next, fine.motion)
         n = n_next

@@ -25,12 +25,14 @@ reported numbers are those of level $K$; the refined solve is the check.
 `n_control`), the check runs; while the criterion's estimate exceeds `rtol`, or a curve's
 exceeds `curve_rtol`, the next level is predicted from the estimate and the order of
 convergence ($K\\,(2E/\\tau)^{1/q}$ intervals, $q$ observed between the last two levels, or
-at first the order the spline degree gives: $2(p - d)$ for a criterion in the $d$-th
-derivative, $p - 2$ for the curves), and at least $2K$ (then the check level becomes the next
-level, and one solve is new). The check level may not exceed `max_n_control`: where the
-criterion cannot meet `rtol` below it, the run fails (`OptimizationError`, with the best
-estimate); the curves are refined towards `curve_rtol` as far as it allows, and their
-estimates are reported either way. A given `n_control` is solved and checked, never changed.
+at first the order the spline degree gives: $2(p + 1 - d)$ for a criterion in the $d$-th
+derivative, whose spline approximation errs by $O(h^{p+1-d})$ and which, stationary at its
+optimum, errs by the square of that; $p - 2$ for the curves, below what they show), and at
+least $2K$ (then the check level becomes the next level, and one solve is new). The check
+level may not exceed `max_n_control`: where the criterion cannot meet `rtol` below it, the
+run fails (`OptimizationError`, with the best estimate); the curves are refined towards
+`curve_rtol` where the predicted level fits below it, and their estimates are reported
+either way. A given `n_control` is solved and checked, never changed.
 
 **Simulation error.** Every level's simulations run as three lanes of one program on the same
 grid: the coarse optimum (the reported simulation), the refined optimum, and the coarse
@@ -227,11 +229,11 @@ def next_intervals(
 
 
 def prior_orders(degree: int, rate: bool) -> tuple[float, float]:
-    """The orders of convergence assumed before two levels are known: $2(p - d)$ for a
+    """The orders of convergence assumed before two levels are known: $2(p + 1 - d)$ for a
     criterion in the $d$-th derivative ($d = 3$ with a torque-rate term, else 2), $p - 2$ for
     the curves (at least 1)."""
     d = 3 if rate else 2
-    return max(2.0 * (degree - d), 1.0), max(degree - 2.0, 1.0)
+    return max(2.0 * (degree + 1 - d), 1.0), max(degree - 2.0, 1.0)
 
 
 def refinement_failed(check: Check, rtol: float, max_n_control: int) -> OptimizationError:

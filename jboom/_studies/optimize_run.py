@@ -285,6 +285,12 @@ def optimize(config: Problem | None = None) -> OptimizeRun:
         decrement=None if result.violation is not None else float(result.decrement),
     )
     summary.update(_accuracy_summary(config, levels))
+    summary["units"].update(
+        discretisation_error="relative (the criterion's, estimated by the check solve with "
+        "check_n_control points; docs/accuracy.md)",
+        trajectory_errors="fractions of each curve's peak (alpha, torque, phi, rod_force)",
+        simulation_error="fraction of phi's range (the frame integration's)",
+    )
     if result.violation is not None:
         summary.update(_constraint_summary(config, result))
     return OptimizeRun(config, result, simulation, summary)
@@ -390,10 +396,6 @@ def _summary(config, criterion, measures: Measures, *, criterion_value, residual
             "the move; monotone makes alpha monotone, not psi)",
             "phi_min": "deg",
             "peak_rod_force": "N",
-            "discretisation_error": "relative (the criterion's, estimated by the check solve "
-            "with check_n_control; docs/accuracy.md)",
-            "trajectory_errors": "fractions of each curve's peak (alpha, torque, phi, rod_force)",
-            "simulation_error": "fraction of phi's range (the frame integration's)",
             "constraints": "max_speed deg/s, max_torque N m, max_rod_force N",
             "violation": "residual_amplitude deg (residual_relative in static deflections "
             "S/(c l2^2)); speed deg/s, torque N m, rod_force N: excess over the bound on a "

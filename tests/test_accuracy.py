@@ -1,7 +1,7 @@
 """The accuracy contract of `jboom optimize`: the number of control points chosen from
 `rtol`, the reported error estimates against independent references (scipy's `solve_bvp` on
-the Euler-Poisson equations, `jboom.reference.bvp`; `solve_ivp` DOP853 for the frame,
-`tests/scipy_frame.py`), and bad input."""
+the Euler-Poisson equations, `jboom.reference.bvp`; `solve_ivp` DOP853 for the frame),
+and bad input."""
 
 import json
 import math
@@ -10,7 +10,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from scipy.interpolate import BSpline
-from scipy_frame import dense
+
+try:  # DOP853's dense solution of (2b) for a spline motion, independent of jboom's numerics
+    from jboom.reference.frame import solve_frame_ivp as dense
+except ImportError:
+    from scipy_frame import dense
 
 import jboom
 from jboom._problems.schema import RTOL_FLOOR

@@ -108,6 +108,7 @@ def test_validation_table_quick(tmp_path):
     )
 
 
+@pytest.mark.slow  # compiles the design solve: about a minute on two cores
 def test_mounting_figures_smoke(tmp_path):
     """experiments/mounting_figures.py in SMOKE mode: the two figures, and an optimum with
     both length limits active whose peak rod force is below that of the paper's mountings

@@ -131,11 +131,10 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
             i, *_, excess = state
             return (i < iterations) & (excess > 0)
 
-        start = (0, guess, lo, hi, jnp.asarray(jnp.inf, guess.dtype))
-        # Up to `iterations` steps, stopping once every step is below round-off (under
-        # `vmap`, once every lane's is), then one more.
-        _, phi, lo, hi, _ = jax.lax.while_loop(unconverged, step, start)
-        return step((0, phi, lo, hi, 0.0))[1]
+        # Up to `iterations` steps, stopping after the first step below round-off (under
+        # `vmap`, once every lane's is).
+        first = step((0, guess, lo, hi, jnp.asarray(jnp.inf, guess.dtype)))
+        return jax.lax.while_loop(unconverged, step, first)[1]
 
     def tangent_solve(g, y):
         return y / jax.grad(lambda p: jnp.sum(g(p)))(jnp.zeros_like(y))

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from .._errors import OutputFolderError
 from .leftovers import clean_folder_leftovers, is_temporary, owner_tag
-from .lock import LOCK_NAME, FolderInUseError, lock_holder
+from .lock import FolderInUseError, is_lock_name, lock_holder
 
 __all__ = [
     "MANIFEST",
@@ -58,12 +58,12 @@ def manifest_bytes(command: str, names) -> bytes:
 
 
 def _entries(out: Path) -> list[str]:
-    """The names in `out`, its lock file and jboom's temporary entries left out; folders end
+    """The names in `out`, its lock files and jboom's temporary entries left out; folders end
     in `/`."""
     return sorted(
         p.name + ("/" if p.is_dir() and not p.is_symlink() else "")
         for p in out.iterdir()
-        if p.name != LOCK_NAME and not is_temporary(p.name)
+        if not is_lock_name(p.name) and not is_temporary(p.name)
     )
 
 
@@ -202,9 +202,9 @@ def check_output_folder(out: Path, command: str, overwrite: bool = False) -> str
 
 
 def clear_folder(out: Path) -> None:
-    """Remove everything in the folder `out` but its lock file (`--overwrite`)."""
+    """Remove everything in the folder `out` but its lock files (`--overwrite`)."""
     for entry in Path(out).iterdir():
-        if entry.name == LOCK_NAME:
+        if is_lock_name(entry.name):
             continue
         if entry.is_dir() and not entry.is_symlink():
             shutil.rmtree(entry)

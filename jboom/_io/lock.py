@@ -6,6 +6,10 @@ holder dies, however it dies (SIGKILL included), so a lock left by a dead proces
 the next run takes it over and says whose it was. The holder removes the file when it
 releases the lock; a process that locked a file just removed checks that the path still
 names the file it holds (same inode) and starts again otherwise.
+
+A sweep shared by several processes (`jboom._studies.processes`) holds one lock per process:
+process 0 holds `.jboom-lock`, process `I` the file `.jboom-lock-I` (`lock_name`). A folder
+is in use while any of them is held (`lock_holder`).
 """
 
 from __future__ import annotations
@@ -15,16 +19,35 @@ import errno
 import fcntl
 import json
 import os
+import re
 import time
 from pathlib import Path
 
 from .._errors import OutputFolderError
 from .leftovers import host_name, owner_alive
 
-__all__ = ["LOCK_NAME", "FolderInUseError", "FolderLock", "lock_holder"]
+__all__ = [
+    "LOCK_NAME",
+    "FolderInUseError",
+    "FolderLock",
+    "is_lock_name",
+    "lock_holder",
+    "lock_name",
+]
 
 #: the lock file's name inside the locked folder
 LOCK_NAME = ".jboom-lock"
+
+
+def lock_name(process: int = 0) -> str:
+    """The lock file of process `process` of a sweep: `.jboom-lock` for process 0,
+    `.jboom-lock-I` for process `I`."""
+    return LOCK_NAME if process == 0 else f"{LOCK_NAME}-{process}"
+
+
+def is_lock_name(name: str) -> bool:
+    """Whether `name` is a lock file's name (`lock_name` of some process)."""
+    return name == LOCK_NAME or re.fullmatch(re.escape(LOCK_NAME) + r"-\d+", name) is not None
 
 
 class FolderInUseError(OutputFolderError):
@@ -73,9 +96,23 @@ def _flock(fd: int, folder: Path, flags: int) -> bool:
 
 
 def lock_holder(folder: Path) -> dict | None:
-    """The record of the running process that holds `folder`'s lock, or `None` if the lock
-    is free (or the folder has none). Takes nothing: it asks for a shared lock and releases it."""
-    path = Path(folder) / LOCK_NAME
+    """The record of a running process that holds one of `folder`'s locks (`lock_name`), or
+    `None` if they are free (or the folder has none). Takes nothing: it asks for a shared
+    lock and releases it."""
+    folder = Path(folder)
+    try:
+        names = sorted(p.name for p in folder.iterdir() if is_lock_name(p.name))
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    for name in names:
+        holder = _holder(folder, name)
+        if holder is not None:
+            return holder
+    return None
+
+
+def _holder(folder: Path, name: str) -> dict | None:
+    path = folder / name
     try:
         fd = os.open(path, os.O_RDONLY)
     except (FileNotFoundError, NotADirectoryError):
@@ -91,14 +128,14 @@ def lock_holder(folder: Path) -> dict | None:
 
 class FolderLock(contextlib.AbstractContextManager):
     """`with FolderLock(folder, "jboom sweep") as lock:` holds `folder`'s lock for the block
-    (the folder must exist). Raises `FolderInUseError` naming the holder if another running
+    (the folder must exist; `name`: the lock file's, `lock_name`). Raises `FolderInUseError` naming the holder if another running
     process holds it, or an `OSError` if the folder cannot hold a lock (not writable, or a
     file system without `flock`). `lock.previous` is the record of the dead process whose
     lock was taken over, if any."""
 
-    def __init__(self, folder: Path, command: str):
+    def __init__(self, folder: Path, command: str, name: str = LOCK_NAME):
         self.folder = Path(folder)
-        self.path = self.folder / LOCK_NAME
+        self.path = self.folder / name
         self.command = command
         self.previous: dict | None = None
         self._fd: int | None = None

@@ -142,6 +142,8 @@ class Option:
             return "true, false"
         if self.kind is dict:
             return "TERM = W >= 0; TERM: " + ", ".join(TERM_NAMES)
+        if self.kind is str:
+            return "text"
         if self.low is None:
             return "any"
         return f"{'>' if self.low_open else '>='} {self.low:g}"
@@ -187,6 +189,10 @@ class Option:
             return value
         if self.kind is dict:
             return _check_weights(self.name, value)
+        if self.kind is str:
+            if not isinstance(value, str) or not value.strip():
+                raise ParameterError(f"{self.name} must be text, got {format_value(value)}.")
+            return value.strip()
         if self.kind is int:
             if isinstance(value, bool) or not isinstance(value, int) or value < self.low:
                 raise ParameterError(
@@ -559,6 +565,41 @@ OPTIONS: dict[str, Option] = {
             "runner",
             "Run a grid of more than 1e6 points, or one whose estimated memory exceeds this "
             "machine's, instead of refusing it (not part of the sweep's configuration)",
+            commands=("sweep",),
+        ),
+        Option(
+            "num_processes",
+            int,
+            None,
+            "runner",
+            "Processes that share the sweep's chunks (jax.distributed; not part of the sweep's "
+            "configuration; docs/sweeps.md, Across machines)",
+            low=1,
+            optional=True,
+            none="1, or the SLURM or MPI launch's",
+            commands=("sweep",),
+        ),
+        Option(
+            "process_id",
+            int,
+            None,
+            "runner",
+            "This process's number, 0 to num_processes - 1; process 0 writes sweep.json and "
+            "assembles the dataset (not part of the sweep's configuration)",
+            low=0,
+            optional=True,
+            none="0, or the SLURM or MPI launch's",
+            commands=("sweep",),
+        ),
+        Option(
+            "coordinator",
+            str,
+            None,
+            "runner",
+            "HOST:PORT of process 0's coordinator (jax.distributed; any free port on process "
+            "0's host; not part of the sweep's configuration)",
+            optional=True,
+            none="found from a SLURM or Open MPI launch",
             commands=("sweep",),
         ),
     )

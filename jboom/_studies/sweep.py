@@ -24,6 +24,7 @@ chunk need similar step counts (see `jboom._studies.batch`).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -40,7 +41,7 @@ from .._io.chunks import ChunkError, load_chunk, save_chunk, set_aside
 from .._io.files import json_bytes, write_atomic
 from .._io.folders import check_output_folder, check_writable, clear_folder, folder_kind
 from .._io.leftovers import clean_file_leftovers
-from .._io.lock import FolderLock
+from .._io.lock import FolderLock, lock_name
 from .._problems.problem import Problem
 from .._problems.schema import OPTIONS, WEIGHT_AXIS, axis_option, check_keys, options_for
 from .grid import (
@@ -58,6 +59,10 @@ __all__ = ["Group", "SweepConfig", "run_sweep", "sweep_config_from_mapping"]
 
 #: A grid of more points than this is refused unless the runner's `force` is set.
 MAX_POINTS = 10**6
+
+#: The runner's settings that say how a sweep runs, not what it computes: left out of
+#: `SweepConfig.to_dict` and so of the configuration hash.
+RUN_ONLY = ("force", "num_processes", "process_id", "coordinator")
 
 #: The memory of the process itself in `SweepConfig.memory_estimate`: JAX, XLA and the
 #: compiled programs.
@@ -308,7 +313,7 @@ class SweepConfig:
 
     def to_dict(self) -> dict:
         """The axes, the problem's values (`fixed`, without the swept options) and the
-        runner's settings (without `force`): the record of `sweep.json` and of the dataset."""
+        runner's settings (without `RUN_ONLY`'s): the record of `sweep.json` and of the dataset."""
         swept = {a.name for a in self.axes}
         fixed = {k: v for k, v in self.problem.to_dict().items() if k not in swept}
         fixed["weights"] = {
@@ -317,7 +322,7 @@ class SweepConfig:
         return {
             "axes": [a.to_dict() for a in self.axes],
             "fixed": dict(sorted(fixed.items())),
-            **{k: v for k, v in self.runner.items() if k != "force"},
+            **{k: v for k, v in self.runner.items() if k not in RUN_ONLY},
         }
 
     @property
@@ -638,14 +643,40 @@ def run_sweep(
     throughout: a second run into the same folder is refused while this one lives. A chunk
     file found damaged or foreign (`jboom._io.chunks.load_chunk`) is moved to
     `chunks/damaged/` and computed again; the summary lists them under `chunks_set_aside`.
+
+    With several processes joined by `jax.distributed` (`jboom._studies.processes`), every
+    process calls this with the same `config` and `out` (a folder they all see), and
+    `devices` defaults to each one's `jax.local_devices()`. Process 0 checks, locks and
+    prepares the folder as above and writes `sweep.json`; the others then check its hash
+    against their own configuration and lock their own file (`jboom._io.lock.lock_name`).
+    The chunks not on disk are dealt out, the $k$-th of them to process $k \bmod N$; each
+    process computes its own into the shared `chunks/` and waits for the others; process 0
+    then computes any chunk still missing and assembles the dataset and the summary, which it
+    returns. The others return a summary of their own share (`process_id`, `chunks_computed`,
+    `points_computed`, ...).
+    A rerun after any process stopped, with any number of processes, computes only the
+    chunks not on disk.
     """
+    from .processes import Team
+
     out = Path(out)
-    check_output_folder(out, "sweep", overwrite)
-    out.mkdir(parents=True, exist_ok=True)
-    with FolderLock(out, "jboom sweep") as lock:
+    team = Team.current()
+    if team.count > 1 and devices is None:
+        import jax
+
+        devices = jax.local_devices()
+    if not team.leader:
+        team.wait_for_leader()
+        with FolderLock(out, f"jboom sweep (process {team.index})", lock_name(team.index)):
+            return _run_share(config, out, devices, criterion, team)
+    with contextlib.ExitStack() as stack:
+        with team.leading():
+            check_output_folder(out, "sweep", overwrite)
+            out.mkdir(parents=True, exist_ok=True)
+            lock = stack.enter_context(FolderLock(out, "jboom sweep"))
         if lock.previous is not None:
             _say(f"{out}: {lock.describe_previous()}")
-        return _run_locked(config, out, progress, devices, criterion, argv, overwrite)
+        return _run_locked(config, out, progress, devices, criterion, argv, overwrite, team)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -697,28 +728,108 @@ def _widen(fields: dict, n_control: int) -> dict:
     return fields
 
 
-def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> dict:
+def _chunk_solver(config: SweepConfig, out: Path, plan: _Plan, devices):
+    """`solve(j)`: compute chunk `j` of `plan` (one batched call, `jboom.solve_batch`) and
+    write its file; returns the seconds it took."""
+    from .batch import solve_batch
+
+    runner = config.runner
+    spaces = [config.space(group) for group in config.groups]
+    settings = [config.minimize_settings(group) for group in config.groups]
+    n_control = max(space.n_control for space in spaces)
+
+    def solve(j: int) -> float:
+        g, index = plan.chunks[j]
+        # the chunk's lanes within its group's batch, padded with its last lane
+        lanes = np.searchsorted(config.groups[g].index, index)
+        padded = np.concatenate([lanes, np.full(runner["chunk_size"] - lanes.size, lanes[-1])])
+        t0 = time.perf_counter()
+        params, manoeuvre, lane_criterion = _take_points(plan.batches[g], padded)
+        result = solve_batch(
+            params, manoeuvre, spaces[g], lane_criterion, settings[g], plan.frames[g], devices
+        )
+        fields = {k: v[: index.size] for k, v in point_fields(result).items()}
+        save_chunk(_chunk_path(out, j), index, _widen(fields, n_control), config.hash)
+        return time.perf_counter() - t0
+
+    return solve
+
+
+def _missing(out: Path, plan: _Plan) -> list[int]:
+    return [j for j in range(len(plan.chunks)) if not _chunk_path(out, j).exists()]
+
+
+def _share(out: Path, plan: _Plan, team) -> tuple[list[int], list[int]]:
+    """The chunks not on disk, and this process's share of them (the $k$-th missing chunk
+    is process $k \bmod N$'s). Every process lists them before any of them writes one (the
+    barrier `listed`), so that they deal out the same list."""
+    missing = _missing(out, plan)
+    team.barrier("listed")
+    return missing, missing[team.index :: team.count]
+
+
+def _run_share(config: SweepConfig, out: Path, devices, criterion, team) -> dict:
+    """A process other than 0: compute its share of the chunks into `out` (prepared by
+    process 0, whose `sweep.json` must hold this configuration's hash), wait for the others,
+    and return a summary of its share."""
+    record = _read_record(out)
+    if record.get("config_hash") != config.hash:
+        team.barrier("listed")  # let the others go on; this process computes nothing
+        raise ParameterError(
+            f"process {team.index}: the sweep in {out} (config hash "
+            f"{record.get('config_hash')}) is not this process's ({config.hash}): every process "
+            "must be given the same options. This process computed nothing."
+        )
+    plan = _plan(config, criterion)
+    solve = _chunk_solver(config, out, plan, devices)
+    start = time.perf_counter()
+    missing, mine = _share(out, plan, team)
+    for j in mine:
+        solve(j)
+    team.barrier("computed")
+    return {
+        "process_id": team.index,
+        "processes": team.count,
+        "chunks": len(plan.chunks),
+        "chunks_missing": len(missing),
+        "chunks_computed": len(mine),
+        "points_computed": int(sum(plan.chunks[j][1].size for j in mine)),
+        "seconds": time.perf_counter() - start,
+        "output_dir": str(out),
+        "config_hash": config.hash,
+    }
+
+
+def _read_record(out: Path) -> dict:
+    try:
+        record = json.loads((out / "sweep.json").read_text())
+    except (OSError, ValueError) as error:
+        raise ParameterError(f"cannot read {out / 'sweep.json'}: {error}") from None
+    return record if isinstance(record, dict) else {}
+
+
+def _run_locked(config, out, progress, devices, criterion, argv, overwrite, team) -> dict:
     from tqdm import tqdm
 
     from .._io.dataset import build_dataset, write_netcdf
     from .._io.provenance import provenance
-    from .batch import solve_batch
 
-    resumed = prepare_folder(out, config, overwrite)
-    _clean_leftovers(out)
-    runner = config.runner
-    plan = _plan(config, criterion)
-    index_of = [index for _, index in plan.chunks]
-    if not resumed:
-        record = {"config": config.to_dict(), "config_hash": config.hash}
-        record.update(points=config.n_points, chunks=len(plan.chunks), groups=len(config.groups))
-        write_atomic(out / "sweep.json", json_bytes(record))
-    set_aside_now = _verify_chunks(out, index_of, config.hash)
-    (out / "chunks").mkdir(exist_ok=True)
-    check_writable(out / "chunks")
-    spaces = [config.space(group) for group in config.groups]
-    settings = [config.minimize_settings(group) for group in config.groups]
-    n_control = max(space.n_control for space in spaces)
+    with team.leading():
+        resumed = prepare_folder(out, config, overwrite)
+        _clean_leftovers(out)
+        plan = _plan(config, criterion)
+        index_of = [index for _, index in plan.chunks]
+        if not resumed:
+            record = {"config": config.to_dict(), "config_hash": config.hash}
+            record.update(
+                points=config.n_points, chunks=len(plan.chunks), groups=len(config.groups)
+            )
+            write_atomic(out / "sweep.json", json_bytes(record))
+        set_aside_now = _verify_chunks(out, index_of, config.hash)
+        (out / "chunks").mkdir(exist_ok=True)
+        check_writable(out / "chunks")
+        solve = _chunk_solver(config, out, plan, devices)
+    team.announce()
     start = time.perf_counter()
     done = [j for j in range(len(plan.chunks)) if _chunk_path(out, j).exists()]
     bar = tqdm(
@@ -731,35 +842,27 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
         dynamic_ncols=True,
     )
     first_chunk_seconds = None
-    computed = []
+    computed, elsewhere = [], 0
+
+    def compute(j: int) -> None:
+        nonlocal first_chunk_seconds
+        seconds = solve(j)
+        if first_chunk_seconds is None:
+            first_chunk_seconds = seconds
+        computed.append(j)
+        bar.update(len(index_of[j]))
+
     with bar:
+        if team.count > 1:  # this process's share, then the others' chunks are on disk
+            missing, mine = _share(out, plan, team)
+            for j in mine:
+                compute(j)
+            team.barrier("computed")
+            elsewhere = len(missing) - len(mine)
+            bar.update(sum(len(index_of[j]) for j in missing if j not in mine))
         for _ in range(3):  # later passes recompute the chunks unlike the others (`_gather`)
-            for j, (g, index) in enumerate(plan.chunks):
-                path = _chunk_path(out, j)
-                if path.exists():
-                    continue
-                # the chunk's lanes within its group's batch, padded with its last lane
-                lanes = np.searchsorted(config.groups[g].index, index)
-                padded = np.concatenate(
-                    [lanes, np.full(runner["chunk_size"] - lanes.size, lanes[-1])]
-                )
-                t0 = time.perf_counter()
-                params, manoeuvre, lane_criterion = _take_points(plan.batches[g], padded)
-                result = solve_batch(
-                    params,
-                    manoeuvre,
-                    spaces[g],
-                    lane_criterion,
-                    settings[g],
-                    plan.frames[g],
-                    devices,
-                )
-                fields = {k: v[: index.size] for k, v in point_fields(result).items()}
-                save_chunk(path, index, _widen(fields, n_control), config.hash)
-                if first_chunk_seconds is None:
-                    first_chunk_seconds = time.perf_counter() - t0
-                computed.append(j)
-                bar.update(index.size)
+            for j in _missing(out, plan):
+                compute(j)
             fields, unlike = _gather(out, index_of, config, computed[0] if computed else None)
             if not unlike:
                 break
@@ -777,9 +880,15 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
     dataset = build_dataset(config, fields, codes, PointStatus, record)
     write_netcdf(dataset, out / "sweep.nc")
     summary = summarise(
-        config, fields, codes, seconds, len(computed), len(plan.chunks), first_chunk_seconds
+        config,
+        fields,
+        codes,
+        seconds,
+        len(computed) + elsewhere,
+        len(plan.chunks),
+        first_chunk_seconds,
     )
-    summary.update(output_dir=str(out), resumed=resumed)
+    summary.update(output_dir=str(out), resumed=resumed, processes=team.count)
     summary.update(chunks_set_aside=[_chunk_path(out, j).name for j in set_aside_now])
     write_atomic(out / "provenance.json", json_bytes(record))
     write_atomic(out / "summary.json", json_bytes(summary))

@@ -17,6 +17,7 @@ import click
 
 from .._errors import JboomError
 from .._io.folders import check_output_folder
+from .._studies.processes import detect_launch, join
 from ._common import (
     Command,
     command_values,
@@ -85,17 +86,40 @@ def sweep(config_file, out, overwrite, as_json, no_progress, strict, **options):
     - in use by a running sweep (its lock, .jboom-lock): refused, --overwrite or not; a lock
       left by a dead process is taken over.
     Temporary files left by a killed run are removed at the next run.
+
+    \b
+    Across machines (docs/sweeps.md): run the same command in every process, e.g.
+      srun jboom sweep ... --out /shared/results/big
+      mpirun -n 4 jboom sweep ... --coordinator HOST0:PORT --out /shared/results/big
+    or start each with --num-processes N --process-id I --coordinator HOST0:PORT. The
+    processes (jax.distributed) share out the chunks not on disk into the one --out folder;
+    process 0 assembles the dataset. A rerun with any number of processes resumes.
     """
     try:
         values = command_values(config_file, options, "sweep")
-        check_output_folder(out, "sweep", overwrite)  # before JAX is imported
+        launch = detect_launch(values)
+        if launch.process_id == 0:
+            check_output_folder(out, "sweep", overwrite)  # before JAX is imported
         configure_jax()
+        join(launch)
         from .._studies.sweep import SweepConfig, run_sweep
 
         config = SweepConfig.from_mapping(values)
-        summary = run_sweep(config, out, progress=not no_progress, overwrite=overwrite)
+        summary = run_sweep(
+            config, out, progress=not no_progress and launch.process_id == 0, overwrite=overwrite
+        )
     except (JboomError, OSError) as error:
         fail(error)
+    if launch.process_id != 0:
+        click.echo(
+            json.dumps(summary)
+            if as_json
+            else f"process {launch.process_id} of {launch.num_processes}: computed "
+            f"{summary['chunks_computed']} of {summary['chunks']} chunks "
+            f"({summary['points_computed']} points) in {summary['seconds']:.1f} s; process 0 "
+            f"assembles {out}/sweep.nc"
+        )
+        return
     failed = failure_text(summary)
     if as_json:
         click.echo(json.dumps(summary))

@@ -33,6 +33,7 @@ __all__ = [
     "is_lock_name",
     "lock_holder",
     "lock_name",
+    "remove_free_locks",
 ]
 
 #: the lock file's name inside the locked folder
@@ -124,6 +125,27 @@ def _holder(folder: Path, name: str) -> dict | None:
         return _read(path) or {}
     finally:
         os.close(fd)
+
+
+def remove_free_locks(folder: Path) -> list[str]:
+    """Remove the lock files of processes other than 0 (`lock_name`) in `folder` that no
+    running process holds (left by a process that died); returns their names. Called by the
+    holder of the folder's lock, `.jboom-lock`."""
+    folder, removed = Path(folder), []
+    for path in sorted(folder.iterdir()):
+        if path.name == LOCK_NAME or not is_lock_name(path.name):
+            continue
+        try:
+            fd = os.open(path, os.O_RDWR)
+        except FileNotFoundError:
+            continue
+        try:
+            if _flock(fd, folder, fcntl.LOCK_EX):
+                path.unlink(missing_ok=True)
+                removed.append(path.name)
+        finally:
+            os.close(fd)
+    return removed
 
 
 class FolderLock(contextlib.AbstractContextManager):

@@ -142,8 +142,6 @@ class Option:
             return "true, false"
         if self.kind is dict:
             return "TERM = W >= 0; TERM: " + ", ".join(TERM_NAMES)
-        if self.kind is str:
-            return "text"
         if self.low is None:
             return "any"
         return f"{'>' if self.low_open else '>='} {self.low:g}"

@@ -18,16 +18,18 @@ version 4 (`OMPI_MCA_orte_hnp_uri`); any other multi-process launch must give
 
 `Team` is the running sweep's view of the processes once joined (`jax.process_index()`,
 `jax.process_count()`): process 0 leads (it checks and locks the folder, writes
-`sweep.json`, then tells the others, or sends them its error; `Team.announce`,
-`Team.wait_for_leader`), and every process waits for the others at `Team.barrier` before
-process 0 assembles the dataset. Both go through `jax.distributed`'s coordination service
-(its key-value store and barriers); no device computation is involved.
+`sweep.json`, then sends the others the chunks not on disk, or its error; `Team.announce`,
+`Team.wait_for_leader`), each process computes its `Team.share` of those chunks, and every
+process waits for the others at `Team.barrier` before process 0 assembles the dataset. Both
+go through `jax.distributed`'s coordination service (its key-value store and barriers); no
+device computation is involved.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import os
 from collections.abc import Mapping
 
@@ -212,35 +214,43 @@ class Team:
             "computes only the chunks not on disk."
         )
 
-    def announce(self, message: str = "ok") -> None:
-        """Process 0: tell the others that the folder is ready (`"ok"`), or why not."""
+    def _send(self, message: dict) -> None:
         if self.count > 1 and self.leader:
-            self._client().key_value_set(self._name("ready"), message)
+            self._client().key_value_set(self._name("ready"), json.dumps(message))
+
+    def announce(self, missing: list[int]) -> None:
+        """Process 0: tell the others that the folder is ready, and which chunks are not on
+        disk (`missing`, in the order they are dealt out)."""
+        self._send({"missing": [int(j) for j in missing]})
 
     @contextlib.contextmanager
     def leading(self):
-        """Process 0's preparation: an exception in the block is sent to the others
-        (`announce`) before it propagates."""
+        """Process 0's preparation: an exception in the block is sent to the others before
+        it propagates."""
         try:
             yield
         except BaseException as error:
             with contextlib.suppress(Exception):
-                self.announce(f"{type(error).__name__}: {error}")
+                self._send({"error": f"{type(error).__name__}: {error}"})
             raise
 
-    def wait_for_leader(self) -> None:
-        """The other processes: wait until process 0 has prepared the folder; raise
-        `ProcessError` with its message if it refused it."""
-        if self.leader or self.count == 1:
-            return
+    def wait_for_leader(self) -> list[int]:
+        """The other processes: wait until process 0 has prepared the folder, and return the
+        chunks it found missing (`announce`); raise `ProcessError` with its message if it
+        refused the folder."""
         try:
-            message = self._client().blocking_key_value_get(
-                self._name("ready"), LEADER_TIMEOUT * 1000
-            )
+            text = self._client().blocking_key_value_get(self._name("ready"), LEADER_TIMEOUT * 1000)
         except Exception as error:  # noqa: BLE001 - whatever the runtime raises
             raise self._stopped("waiting for process 0", error) from None
-        if message != "ok":
-            raise ProcessError(f"process 0 stopped before the sweep started: {message}")
+        message = json.loads(text)
+        if "error" in message:
+            raise ProcessError(f"process 0 stopped before the sweep started: {message['error']}")
+        return message["missing"]
+
+    def share(self, missing: list[int]) -> list[int]:
+        """This process's share of the chunks `missing`: the $k$-th is process
+        $k \\bmod N$'s."""
+        return list(missing[self.index :: self.count])
 
     def barrier(self, what: str) -> None:
         """Wait until every process has reached the barrier `what`."""

@@ -41,7 +41,7 @@ from .._io.chunks import ChunkError, load_chunk, save_chunk, set_aside
 from .._io.files import json_bytes, write_atomic
 from .._io.folders import check_output_folder, check_writable, clear_folder, folder_kind
 from .._io.leftovers import clean_file_leftovers
-from .._io.lock import FolderLock, lock_name
+from .._io.lock import FolderLock, lock_name, remove_free_locks
 from .._problems.problem import Problem
 from .._problems.schema import OPTIONS, WEIGHT_AXIS, axis_option, check_keys, options_for
 from .grid import (
@@ -578,8 +578,10 @@ def prepare_folder(out: Path, config: SweepConfig, overwrite: bool = False) -> b
 
 
 def _clean_leftovers(out: Path) -> None:
-    """Remove what a killed run left in `out`: its temporary files (`jboom._io.leftovers`)."""
+    """Remove what a killed run left in `out`: its temporary files (`jboom._io.leftovers`)
+    and the free lock files of its processes other than 0 (`jboom._io.lock`)."""
     clean_file_leftovers(out, [re.escape(name) for name in _FILES])
+    remove_free_locks(out)
     clean_file_leftovers(out / "chunks", [r"chunk-\d{5}\.npz"])
 
 
@@ -649,7 +651,7 @@ def run_sweep(
     `devices` defaults to each one's `jax.local_devices()`. Process 0 checks, locks and
     prepares the folder as above and writes `sweep.json`; the others then check its hash
     against their own configuration and lock their own file (`jboom._io.lock.lock_name`).
-    The chunks not on disk are dealt out, the $k$-th of them to process $k \bmod N$; each
+    Process 0 deals out the chunks not on disk, the $k$-th of them to process $k \\bmod N$; each
     process computes its own into the shared `chunks/` and waits for the others; process 0
     then computes any chunk still missing and assembles the dataset and the summary, which it
     returns. The others return a summary of their own share (`process_id`, `chunks_computed`,
@@ -666,9 +668,9 @@ def run_sweep(
 
         devices = jax.local_devices()
     if not team.leader:
-        team.wait_for_leader()
+        missing = team.wait_for_leader()
         with FolderLock(out, f"jboom sweep (process {team.index})", lock_name(team.index)):
-            return _run_share(config, out, devices, criterion, team)
+            return _run_share(config, out, devices, criterion, team, missing)
     with contextlib.ExitStack() as stack:
         with team.leading():
             check_output_folder(out, "sweep", overwrite)
@@ -759,33 +761,28 @@ def _missing(out: Path, plan: _Plan) -> list[int]:
     return [j for j in range(len(plan.chunks)) if not _chunk_path(out, j).exists()]
 
 
-def _share(out: Path, plan: _Plan, team) -> tuple[list[int], list[int]]:
-    """The chunks not on disk, and this process's share of them (the $k$-th missing chunk
-    is process $k \bmod N$'s). Every process lists them before any of them writes one (the
-    barrier `listed`), so that they deal out the same list."""
-    missing = _missing(out, plan)
-    team.barrier("listed")
-    return missing, missing[team.index :: team.count]
-
-
-def _run_share(config: SweepConfig, out: Path, devices, criterion, team) -> dict:
-    """A process other than 0: compute its share of the chunks into `out` (prepared by
-    process 0, whose `sweep.json` must hold this configuration's hash), wait for the others,
-    and return a summary of its share."""
-    record = _read_record(out)
-    if record.get("config_hash") != config.hash:
-        team.barrier("listed")  # let the others go on; this process computes nothing
-        raise ParameterError(
-            f"process {team.index}: the sweep in {out} (config hash "
-            f"{record.get('config_hash')}) is not this process's ({config.hash}): every process "
-            "must be given the same options. This process computed nothing."
-        )
-    plan = _plan(config, criterion)
-    solve = _chunk_solver(config, out, plan, devices)
-    start = time.perf_counter()
-    missing, mine = _share(out, plan, team)
-    for j in mine:
-        solve(j)
+def _run_share(config: SweepConfig, out: Path, devices, criterion, team, missing) -> dict:
+    """A process other than 0: compute its share of the chunks `missing` into `out`
+    (prepared by process 0, whose `sweep.json` must hold this configuration's hash), wait
+    for the others, and return a summary of its share. A process that fails still reaches
+    the barrier, so that process 0 goes on and computes its chunks."""
+    start, mine = time.perf_counter(), team.share(missing)
+    try:
+        record = _read_record(out)
+        if record.get("config_hash") != config.hash:
+            raise ParameterError(
+                f"process {team.index}: the sweep in {out} (config hash "
+                f"{record.get('config_hash')}) is not this process's ({config.hash}): every "
+                "process must be given the same options. This process computed nothing."
+            )
+        plan = _plan(config, criterion)
+        solve = _chunk_solver(config, out, plan, devices)
+        for j in mine:
+            solve(j)
+    except Exception:
+        with contextlib.suppress(Exception):
+            team.barrier("computed")
+        raise
     team.barrier("computed")
     return {
         "process_id": team.index,
@@ -829,7 +826,8 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite, team
         (out / "chunks").mkdir(exist_ok=True)
         check_writable(out / "chunks")
         solve = _chunk_solver(config, out, plan, devices)
-    team.announce()
+        missing = _missing(out, plan)
+    team.announce(missing)
     start = time.perf_counter()
     done = [j for j in range(len(plan.chunks)) if _chunk_path(out, j).exists()]
     bar = tqdm(
@@ -854,7 +852,7 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite, team
 
     with bar:
         if team.count > 1:  # this process's share, then the others' chunks are on disk
-            missing, mine = _share(out, plan, team)
+            mine = team.share(missing)
             for j in mine:
                 compute(j)
             team.barrier("computed")

@@ -98,7 +98,7 @@ def sweep(config_file, out, overwrite, as_json, no_progress, strict, **options):
     try:
         values = command_values(config_file, options, "sweep")
         launch = detect_launch(values)
-        if launch.process_id == 0:
+        if not launch.several:  # across processes, process 0 checks it and tells the others
             check_output_folder(out, "sweep", overwrite)  # before JAX is imported
         configure_jax()
         join(launch)

@@ -181,8 +181,8 @@ _RUNS = [0]
 @dataclasses.dataclass(frozen=True)
 class Team:
     """The processes running one sweep: this one's `index`, their `count`, and the sweep's
-    number `run` within this session (it keeps the names of its key and barriers apart from
-    an earlier sweep's). `Team.current()` reads them from JAX."""
+    number `run` among the sweeps this Python process runs (it keeps the names of its key and
+    barriers apart from another sweep's). `Team.current()` reads them from JAX."""
 
     index: int = 0
     count: int = 1

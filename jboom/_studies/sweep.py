@@ -123,7 +123,8 @@ class Group:
 class SweepConfig:
     """A whole sweep: the swept `axes`, the `problem` every point solves (a `Problem`, or a
     mapping of its values; a swept option takes the axis' values) and the `runner`'s settings
-    (`chunk_size`, `steps_per_period`, `min_steps`, `force`: the schema's `runner` section,
+    (`chunk_size`, `steps_per_period`, `min_steps`, `force`, and `num_processes`,
+    `process_id`, `coordinator` for a sweep across processes: the schema's `runner` section,
     defaults filled in).
 
     An axis is named by its option (`stiffness`, `rate_weight`, `ends`, `n_control`, ...) or,
@@ -526,7 +527,8 @@ def _bytes_text(n: int) -> str:
 def sweep_config_from_mapping(mapping: Mapping) -> SweepConfig:
     """`SweepConfig.from_mapping`: a swept option's value is a range or list (text like
     `"1e5:1e7:64:log"` or `"0,450,900"`, or a list of numbers); a number is a fixed value.
-    Runner keys: `chunk_size`, `steps_per_period`, `min_steps`, `force`."""
+    Runner keys: `chunk_size`, `steps_per_period`, `min_steps`, `force`, `num_processes`,
+    `process_id`, `coordinator`."""
     return SweepConfig.from_mapping(mapping)
 
 

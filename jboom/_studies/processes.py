@@ -225,8 +225,8 @@ class Team:
 
     @contextlib.contextmanager
     def leading(self):
-        """Process 0's preparation: an exception in the block is sent to the others before
-        it propagates."""
+        """Process 0's run: an exception in the block before `announce` is sent to the
+        others before it propagates (one after it, where the others compute, cannot be)."""
         try:
             yield
         except BaseException as error:

@@ -673,14 +673,13 @@ def run_sweep(
         missing = team.wait_for_leader()
         with FolderLock(out, f"jboom sweep (process {team.index})", lock_name(team.index)):
             return _run_share(config, out, devices, criterion, team, missing)
-    with contextlib.ExitStack() as stack:
-        with team.leading():
-            check_output_folder(out, "sweep", overwrite)
-            out.mkdir(parents=True, exist_ok=True)
-            lock = stack.enter_context(FolderLock(out, "jboom sweep"))
-        if lock.previous is not None:
-            _say(f"{out}: {lock.describe_previous()}")
-        return _run_locked(config, out, progress, devices, criterion, argv, overwrite, team)
+    with team.leading():  # a refusal of the folder goes to the other processes too
+        check_output_folder(out, "sweep", overwrite)
+        out.mkdir(parents=True, exist_ok=True)
+        with FolderLock(out, "jboom sweep") as lock:
+            if lock.previous is not None:
+                _say(f"{out}: {lock.describe_previous()}")
+            return _run_locked(config, out, progress, devices, criterion, argv, overwrite, team)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -813,22 +812,19 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite, team
     from .._io.dataset import build_dataset, write_netcdf
     from .._io.provenance import provenance
 
-    with team.leading():
-        resumed = prepare_folder(out, config, overwrite)
-        _clean_leftovers(out)
-        plan = _plan(config, criterion)
-        index_of = [index for _, index in plan.chunks]
-        if not resumed:
-            record = {"config": config.to_dict(), "config_hash": config.hash}
-            record.update(
-                points=config.n_points, chunks=len(plan.chunks), groups=len(config.groups)
-            )
-            write_atomic(out / "sweep.json", json_bytes(record))
-        set_aside_now = _verify_chunks(out, index_of, config.hash)
-        (out / "chunks").mkdir(exist_ok=True)
-        check_writable(out / "chunks")
-        solve = _chunk_solver(config, out, plan, devices)
-        missing = _missing(out, plan)
+    resumed = prepare_folder(out, config, overwrite)
+    _clean_leftovers(out)
+    plan = _plan(config, criterion)
+    index_of = [index for _, index in plan.chunks]
+    if not resumed:
+        record = {"config": config.to_dict(), "config_hash": config.hash}
+        record.update(points=config.n_points, chunks=len(plan.chunks), groups=len(config.groups))
+        write_atomic(out / "sweep.json", json_bytes(record))
+    set_aside_now = _verify_chunks(out, index_of, config.hash)
+    (out / "chunks").mkdir(exist_ok=True)
+    check_writable(out / "chunks")
+    solve = _chunk_solver(config, out, plan, devices)
+    missing = _missing(out, plan)
     team.announce(missing)
     start = time.perf_counter()
     done = [j for j in range(len(plan.chunks)) if _chunk_path(out, j).exists()]

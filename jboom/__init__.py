@@ -76,6 +76,7 @@ _EXPORTS = {
     "OptimizationResult": "_problems.boom",
     "optimize_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
+    "constraint_simulation": "_problems.boom",
     "frame_end_forward": "_simulation.sensitivities",
     "residual_and_jacobian": "_problems.zero_residual",
     "solve_zero_residual": "_problems.zero_residual",
@@ -173,6 +174,7 @@ if TYPE_CHECKING:
     from ._optim.sqp import SQPSettings as SQPSettings
     from ._optim.sqp import sqp as sqp
     from ._problems.boom import OptimizationResult as OptimizationResult
+    from ._problems.boom import constraint_simulation as constraint_simulation
     from ._problems.boom import optimize_motion as optimize_motion
     from ._problems.boom import solve_motion as solve_motion
     from ._problems.cylinder import CylinderResult as CylinderResult

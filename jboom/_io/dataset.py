@@ -17,7 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FLAGS", "VARIABLES", "build_dataset", "load_sweep", "write_netcdf"]
+__all__ = [
+    "CONSTRAINT_VARIABLES",
+    "FLAGS",
+    "VARIABLES",
+    "build_dataset",
+    "load_sweep",
+    "write_netcdf",
+]
 
 _DEG = float(np.rad2deg(1.0))
 
@@ -47,6 +54,47 @@ VARIABLES = {
     "iterations": ("iterations", None, None, "optimizer iterations"),
     "decrement": ("decrement", None, None, "final Newton decrement"),
     "frame_steps": ("frame_steps", None, None, "equal Dopri8 steps of the frame simulation"),
+}
+
+#: constraint field of `PointResult` -> (the option that sets it: the variable is written when
+#: the sweep has it, variable name, scale, unit, long name)
+CONSTRAINT_VARIABLES = {
+    "constraint_violation": (
+        None,
+        "constraint_violation",
+        None,
+        None,
+        "the constrained solver's scaled violation max(|c|, max(g, 0)) (docs/constraints.md)",
+    ),
+    "constraint_residual": (
+        "zero_residual",
+        "constraint_residual",
+        _DEG,
+        "deg",
+        "residual amplitude of the zero-residual condition in the solver's simulation "
+        "(NaN where the point's group has no zero_residual)",
+    ),
+    "speed_excess": (
+        "max_speed",
+        "speed_excess",
+        _DEG,
+        "deg/s",
+        "largest excess of |alpha'| over max_speed (0 within the bound)",
+    ),
+    "torque_excess": (
+        "max_torque",
+        "torque_excess",
+        1.0,
+        "N m",
+        "largest excess of |M| over max_torque (0 within the bound)",
+    ),
+    "rod_force_excess": (
+        "max_rod_force",
+        "rod_force_excess",
+        1.0,
+        "N",
+        "largest excess of |F1| over max_rod_force (0 within the bound)",
+    ),
 }
 
 #: boolean field of `PointResult` -> (variable name, long name, meaning of 0, meaning of 1)
@@ -134,6 +182,34 @@ def _coordinate(axis, option) -> tuple:
     return axis.name, values, attrs
 
 
+def _constraint_variables(config, fields, dims, shape) -> dict:
+    """The constraint measures of a constrained sweep (`CONSTRAINT_VARIABLES`, those of the
+    constraints it sets), the `feasible` flag and the text `infeasible_reason`; none without
+    constraints. `fields["infeasible_reason"]` holds the reasons' text."""
+    constrained = config.constrained
+    if not any(constrained.values()):
+        return {}
+    data = {}
+    for field, (option, name, scale, unit, description) in CONSTRAINT_VARIABLES.items():
+        if option is not None and not constrained[option]:
+            continue
+        value = fields[field].reshape(shape)
+        value = value if scale is None else value * scale
+        data[name] = (dims, value, {"long_name": description, **_units(unit)})
+    data["feasible"] = _flag(
+        dims,
+        fields["feasible"].reshape(shape),
+        "constraints met: scaled violation within ctol, every bound within fine_tolerance",
+        ["violated", "met"],
+    )
+    data["infeasible_reason"] = (
+        dims,
+        np.asarray(fields["infeasible_reason"], dtype=str).reshape(shape),
+        {"long_name": "why an infeasible point's constraints are violated (empty otherwise)"},
+    )
+    return data
+
+
 def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenance: dict):
     """The `xarray.Dataset` of a finished sweep from its per-point `fields` (flat, C order;
     NaN where a value is not meaningful) and per-point `status` codes, whose meanings are the
@@ -179,6 +255,7 @@ def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenan
     )
     for field, (name, long_name, off, on) in FLAGS.items():
         data[name] = _flag(dims, fields[field].reshape(shape), long_name, [off, on])
+    data.update(_constraint_variables(config, fields, dims, shape))
     n_control = fields["coefficients"].shape[-1]
     coords["control"] = (
         "control",

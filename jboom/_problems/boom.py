@@ -49,7 +49,15 @@ from .._simulation.frame import SimulationSettings, check_frame_start, fixed_ste
 from .gauss_newton import residual_gauss_newton, residual_only
 from .zero_residual import solve_zero_residual
 
-__all__ = ["OptimizationResult", "optimize_motion", "solve_constrained_motion", "solve_motion"]
+__all__ = [
+    "OptimizationResult",
+    "check_constraint_method",
+    "constraint_simulation",
+    "fine_excess",
+    "optimize_motion",
+    "solve_constrained_motion",
+    "solve_motion",
+]
 
 
 class OptimizationResult(eqx.Module):
@@ -409,6 +417,27 @@ def _solve_sqp(params, manoeuvre, space, criterion, constraints, frame_start, in
     )
 
 
+def check_constraint_method(constraints: MotionConstraints, criterion) -> None:
+    """Raise `ParameterError` where `constraints.method` cannot solve with `criterion`: SQP
+    needs a criterion without a simulated term (its exact Hessian)."""
+    if constraints.method == "sqp" and getattr(criterion, "needs_simulation", False):
+        raise ParameterError(
+            "constraints with method='sqp' need a criterion without a simulated term "
+            f"(its exact Hessian), got {criterion!r}; use method='augmented_lagrangian'."
+        )
+
+
+def constraint_simulation(params: BoomParameters, duration, space: SplineSpace):
+    """The `SimulationSettings` of the constraints' frame simulation when
+    `MotionConstraints.simulation` is `None`: equal Dopri8 steps, 40 per frame period
+    (`jboom.fixed_steps_for`; for a batch, sized for its stiffest point and longest duration),
+    rounded up to a whole number per knot interval of `space` (the torque's higher
+    derivatives jump at the knots, which costs a step that straddles one its order)."""
+    steps = fixed_steps_for(params, duration, steps_per_period=40)
+    steps = space.n_intervals * -(-steps // space.n_intervals)
+    return SimulationSettings(fixed_steps=steps)
+
+
 _solve_motion_jit = eqx.filter_jit(solve_motion)
 
 
@@ -467,18 +496,10 @@ def optimize_motion(
         )
     if constraints is not None and constraints.any:
         check_feasible(params, manoeuvre, constraints)
-        if constraints.method == "sqp" and getattr(criterion, "needs_simulation", False):
-            raise ParameterError(
-                "constraints with method='sqp' need a criterion without a simulated term "
-                f"(its exact Hessian), got {criterion!r}; use method='augmented_lagrangian'."
-            )
+        check_constraint_method(constraints, criterion)
     if constraints is not None and constraints.any and constraints.simulation is None:
-        # Steps aligned with the knots (a whole number per knot interval): the torque's
-        # higher derivatives jump there, which costs a step that straddles a knot its order.
-        steps = fixed_steps_for(params, manoeuvre.duration, steps_per_period=40)
-        steps = space.n_intervals * -(-steps // space.n_intervals)
         constraints = dataclasses.replace(
-            constraints, simulation=SimulationSettings(fixed_steps=steps)
+            constraints, simulation=constraint_simulation(params, manoeuvre.duration, space)
         )
     if not jax.config.jax_enable_x64:
         warnings.warn(
@@ -542,18 +563,23 @@ def _describe(v: ConstraintViolation) -> str:
 def _fine_check(params, motion, constraints: MotionConstraints, frame_start) -> dict:
     """Excess over each bound on a grid ten times finer than the constraint grid, the frame
     by the adaptive default simulation (see `jboom._criteria.constraints`)."""
-    n = 10 * (constraints.n_grid - 1) + 1
     if not constraints.bounds:
         zero = jnp.zeros(())
         return {"speed": zero, "torque": zero, "rod_force": zero}
-    return _fine_excess(params, motion, constraints, frame_start, n)
+    return _fine_excess(params, motion, constraints, frame_start)
 
 
-@eqx.filter_jit
-def _fine_excess(params, motion, constraints, frame_start, n):
+def fine_excess(params, motion, constraints: MotionConstraints, frame_start: str) -> dict:
+    """The largest excess over each bound (`bound_excess`: 0 within, or unbounded) on a grid
+    ten times finer than the constraint grid, the frame by the adaptive default simulation:
+    `optimize_motion`'s check between the grid points. Pure (`vmap`-friendly)."""
+    n = 10 * (constraints.n_grid - 1) + 1
     ts = jnp.linspace(0.0, 1.0, n) * motion.duration
     phi = None
     if constraints.max_rod_force is not None:
         phi, _, ok = frame_on_grid(params, motion, ts, frame_start, SimulationSettings())
         phi = phi + jnp.where(ok, 0.0, jnp.nan)
     return bound_excess(constraints, bound_values(params, motion, ts, phi))
+
+
+_fine_excess = eqx.filter_jit(fine_excess)

@@ -428,7 +428,7 @@ OPTIONS: dict[str, Option] = {
             "End the move with the frame at rest "
             "in its equilibrium (no residual vibration), exactly up to a reported violation "
             "(docs/constraints.md)",
-            sweep="no",
+            sweep="group",
         ),
         Option(
             "max_speed",
@@ -443,7 +443,7 @@ OPTIONS: dict[str, Option] = {
             noun="bound",
             optional=True,
             none="no bound",
-            sweep="no",
+            sweep="axis",
         ),
         Option(
             "max_torque",
@@ -457,7 +457,7 @@ OPTIONS: dict[str, Option] = {
             noun="bound",
             optional=True,
             none="no bound",
-            sweep="no",
+            sweep="axis",
         ),
         Option(
             "max_rod_force",
@@ -471,7 +471,7 @@ OPTIONS: dict[str, Option] = {
             noun="bound",
             optional=True,
             none="no bound",
-            sweep="no",
+            sweep="axis",
         ),
         Option(
             "constraint_method",
@@ -482,7 +482,7 @@ OPTIONS: dict[str, Option] = {
             "auto (SQP for zero_residual alone with a simulation-free criterion, else the "
             "augmented Lagrangian), augmented_lagrangian or sqp",
             choices=CONSTRAINT_METHODS,
-            sweep="no",
+            sweep="group",
         ),
         Option(
             "frame_start",

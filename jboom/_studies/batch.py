@@ -49,6 +49,8 @@ ignore that metadata).
 
 from __future__ import annotations
 
+import dataclasses
+
 import diffrax
 import equinox as eqx
 import jax
@@ -56,13 +58,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .._criteria.constraints import MotionConstraints
 from .._criteria.criteria import RMSTorque
 from .._errors import ParameterError
 from .._model.dynamics import boom_torque
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
 from .._optim.minimize import MinimizeSettings, Status
-from .._problems.boom import solve_motion
+from .._problems.boom import constraint_simulation, fine_excess, solve_motion
 from .._simulation.frame import (
     boom_torque_along,
     check_frame_start,
@@ -147,6 +150,15 @@ class PointResult(eqx.Module):
     `psi_min`, `psi_max`.
     Flags: `frame_steps` (equal steps taken), `frame_ok` (the solver succeeded and every value
     is finite), `geometry_ok` (eq. 3 regular along the motion).
+    Constraints (`solve_point`'s `constraints`; NaN for a constraint that is not set, and
+    `feasible` true, without them): `constraint_violation`, the solver's scaled violation
+    $\\max(\\lVert c\\rVert_2, \\max_i \\max(g_i, 0))$; `constraint_residual`, the residual
+    amplitude $A_{res}$ (rad) of the zero-residual condition in the solver's own simulation
+    after the solve; `speed_excess` (rad/s), `torque_excess` (N m), `rod_force_excess` (N),
+    each bound's largest violation $\\max(\\max|q| - q_{max}, 0)$ on the grid ten times finer
+    than the constraint grid (`jboom.optimize_motion`'s check); `feasible`: the scaled
+    violation is within the solver's `ctol` and every excess within `fine_tolerance` of its
+    bound (what `jboom.optimize_motion` accepts).
     Trajectories (only if `FrameSettings.n_save > 0`, else empty): `t`, `alpha`, `phi`, `torque`.
     """
 
@@ -167,6 +179,12 @@ class PointResult(eqx.Module):
     frame_steps: jax.Array
     frame_ok: jax.Array
     geometry_ok: jax.Array
+    constraint_violation: jax.Array
+    constraint_residual: jax.Array
+    speed_excess: jax.Array
+    torque_excess: jax.Array
+    rod_force_excess: jax.Array
+    feasible: jax.Array
     t: jax.Array
     alpha: jax.Array
     phi: jax.Array
@@ -200,6 +218,28 @@ def _frame_response(params: BoomParameters, motion: BoomMotion, settings: FrameS
     return n_steps, succeeded, (sol.ts, *sol.ys)
 
 
+def _constraint_measures(params, motion, constraints, frame_start, violation) -> dict:
+    """The constraint fields of `PointResult` (see there) from a constrained solve's
+    `ConstraintViolation`, or their values without constraints."""
+    nan = jnp.full((), jnp.nan)
+    if constraints is None or not constraints.any:
+        out = dict.fromkeys(("constraint_violation", "constraint_residual"), nan)
+        out.update(dict.fromkeys(("speed_excess", "torque_excess", "rod_force_excess"), nan))
+        return {**out, "feasible": jnp.asarray(True)}
+    fine = fine_excess(params, motion, constraints, frame_start)
+    feasible = violation.scaled <= constraints.solver.ctol
+    out = {
+        "constraint_violation": violation.scaled,
+        "constraint_residual": violation.residual_amplitude if constraints.zero_residual else nan,
+    }
+    for name in ("speed", "torque", "rod_force"):
+        bound = constraints.bounds.get(name)
+        out[f"{name}_excess"] = nan if bound is None else fine[name]
+        if bound is not None:
+            feasible &= fine[name] <= constraints.fine_tolerance * bound
+    return {**out, "feasible": feasible}
+
+
 def solve_point(
     params: BoomParameters,
     manoeuvre: Manoeuvre,
@@ -207,12 +247,31 @@ def solve_point(
     criterion=RMSTorque(),
     settings: MinimizeSettings = MinimizeSettings(),
     frame: FrameSettings = FrameSettings(),
+    constraints: MotionConstraints | None = None,
 ) -> PointResult:
     """Optimize one problem (`jboom.solve_motion`), simulate the frame's response to the
     optimum and measure it (`jboom.measure`: extremes of the continuous solution). Pure;
-    `solve_batch` is its vmapped, sharded form (each lane equals this call)."""
-    result = solve_motion(params, manoeuvre, space, criterion, settings)
+    `solve_batch` is its vmapped, sharded form (each lane equals this call).
+
+    With `constraints` (a `jboom.MotionConstraints`) the problem is solved subject to them
+    (SQP or the augmented Lagrangian, `MotionConstraints.resolved_method`; the frame starts
+    from `frame.frame_start` in their simulation, which must be set: e.g.
+    `jboom.constraint_simulation`, as `jboom.optimize_motion` picks it), and `PointResult`
+    reports the remaining violations and whether they are within the tolerances. Nothing is
+    checked or raised here: bounds that no motion meets end as `feasible == False`."""
+    result = solve_motion(
+        params,
+        manoeuvre,
+        space,
+        criterion,
+        settings,
+        constraints=constraints,
+        frame_start=frame.frame_start,
+    )
     motion = result.motion
+    measures = _constraint_measures(
+        params, motion, constraints, frame.frame_start, result.violation
+    )
     n_steps, succeeded, (t_g, phi_g, dphi_g) = _frame_response(params, motion, frame)
     m = measure(params, motion, t_g, phi_g, dphi_g)
     finite = jnp.all(jnp.stack([jnp.isfinite(x) for x in jax.tree.leaves(m)]))
@@ -245,6 +304,7 @@ def solve_point(
         frame_steps=n_steps,
         frame_ok=succeeded & finite,
         geometry_ok=(m.sin_psi_min > _GEOMETRY_MARGIN) & (m.length_min > _GEOMETRY_MARGIN),
+        **measures,
         t=trajectories[0],
         alpha=trajectories[1],
         phi=trajectories[2],
@@ -300,11 +360,19 @@ def _solve_sharded(batch, space, settings, frame, sharding):
             tree,
         )
 
-    params, manoeuvre, criterion = constrain(batch)
-    result = jax.vmap(lambda p, m, c: solve_point(p, m, space, c, settings, frame))(
-        params, manoeuvre, criterion
+    params, manoeuvre, criterion, constraints = constrain(batch)
+    result = jax.vmap(lambda p, m, c, k: solve_point(p, m, space, c, settings, frame, k))(
+        params, manoeuvre, criterion, constraints
     )
     return constrain(result)
+
+
+def _lanes(tree, size: int):
+    """`tree` broadcast to the batch if its array leaves are all scalars (shared by every
+    lane); else as it is (they must carry the axis `size`)."""
+    if all(jnp.ndim(x) == 0 for x in jax.tree.leaves(tree) if eqx.is_array(x)):
+        return broadcast_batch(tree, size)
+    return tree
 
 
 def solve_batch(
@@ -315,6 +383,7 @@ def solve_batch(
     settings: MinimizeSettings = MinimizeSettings(),
     frame: FrameSettings = FrameSettings(),
     devices=None,
+    constraints: MotionConstraints | None = None,
 ) -> PointResult:
     """Optimize and simulate a batch of problems in one compiled call.
 
@@ -324,6 +393,12 @@ def solve_batch(
     - `criterion`: a criterion whose array leaves are all scalars (shared by every lane; it
       is broadcast here) or all carry the axis $B$ (e.g. a weight per lane).
     - `space`, `settings`, `frame`: shared static settings.
+    - `constraints`: a `jboom.MotionConstraints` or `None`; its bounds are scalars (shared)
+      or all carry the axis $B$ (a bound per lane), its static settings (which constraints
+      are set, `simulation`, the solver) are shared: one compiled program for every lane.
+      A `simulation` of `None` is `jboom.constraint_simulation` of the whole batch (sized for
+      its stiffest point and longest duration); a lane then equals `solve_point` with that
+      setting.
     - `devices`: the devices to shard the batch over (default: all of `jax.devices()`). The
       batch is padded to a multiple of their number (repeating its last lane), placed with a
       `NamedSharding` that splits its axis over them, and the vmapped program is partitioned
@@ -337,10 +412,12 @@ def solve_batch(
     `frame_ok`, `geometry_ok`).
     """
     size = batch_size(params, manoeuvre)
-    if all(jnp.ndim(x) == 0 for x in jax.tree.leaves(criterion) if eqx.is_array(x)):
-        criterion = broadcast_batch(criterion, size)
-    batch_size(params, manoeuvre, criterion)
-    batch = (params, manoeuvre, criterion)
+    if constraints is not None and constraints.any and constraints.simulation is None:
+        simulation = constraint_simulation(params, np.asarray(manoeuvre.duration), space)
+        constraints = dataclasses.replace(constraints, simulation=simulation)
+    criterion, constraints = _lanes(criterion, size), _lanes(constraints, size)
+    batch_size(params, manoeuvre, criterion, constraints)
+    batch = (params, manoeuvre, criterion, constraints)
     devices = list(jax.devices() if devices is None else devices)
     padded = -(-size // len(devices)) * len(devices)
     if padded != size:

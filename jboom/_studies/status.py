@@ -10,11 +10,15 @@ meaningful for a failed point set to NaN.
 | 3 | `stalled` | not converged: the line search could no longer decrease the criterion | none (the last iterate's) |
 | 4 | `singular_geometry` | eq. (3) is singular along the motion: $\\sin\\psi$ or the cylinder length reaches 0 | the rod forces (and a criterion with a rod-force term) |
 | 5 | `frame_failed` | the frame's simulation failed or gave non-finite values | the frame's measures and the drive's peaks |
-| 6 | `infeasible` | a constraint is violated at the optimum (constrained problems) | none (the violating motion's) |
+| 6 | `infeasible` | a constraint is violated at the optimum (constrained problems) | the criterion (the other values are the violating motion's) |
 
 The codes 0 to 3 are those of `jboom.Status`. Where several apply, the first cause wins in
 the order `diverged`, `frame_failed`, `singular_geometry`, `infeasible`, then the optimizer's
 `max_iterations` or `stalled`. A point is *failed* unless its status is `ok`. Pure NumPy.
+
+For a constrained point (`constrained_status`), the augmented Lagrangian's `max_iterations`
+with its violation still above the tolerance is `infeasible`: its outer iterations ran out
+without meeting the constraints; `infeasible_reasons` says which are violated and by how much.
 """
 
 from __future__ import annotations
@@ -23,7 +27,14 @@ import enum
 
 import numpy as np
 
-__all__ = ["PointStatus", "failure_counts", "mask_failed", "point_status"]
+__all__ = [
+    "PointStatus",
+    "constrained_status",
+    "failure_counts",
+    "infeasible_reasons",
+    "mask_failed",
+    "point_status",
+]
 
 
 class PointStatus(enum.IntEnum):
@@ -91,6 +102,47 @@ def point_status(optimizer_status, frame_ok, geometry_ok, feasible=None) -> np.n
     return codes.astype(np.int8)
 
 
+def constrained_status(fields: dict) -> np.ndarray:
+    """The `PointStatus` code of every point from the fields of `jboom.PointResult` (`status`,
+    `frame_ok`, `geometry_ok`, `feasible`): `point_status`, where an optimizer's
+    `max_iterations` at a point that is not `feasible` counts as `infeasible`."""
+    status = np.asarray(fields["status"])
+    feasible = np.asarray(fields["feasible"], dtype=bool)
+    optimizer = np.where(~feasible & (status == PointStatus.MAX_ITERATIONS), 0, status)
+    return point_status(optimizer, fields["frame_ok"], fields["geometry_ok"], feasible)
+
+
+#: constraint field of `PointResult` -> (what it measures, scale to the stated unit, unit)
+_EXCESS = {
+    "speed_excess": ("speed", float(np.rad2deg(1.0)), "deg/s"),
+    "torque_excess": ("torque", 1.0, "N m"),
+    "rod_force_excess": ("rod force", 1.0, "N"),
+}
+
+
+def infeasible_reasons(fields: dict, codes, ctol: float) -> np.ndarray:
+    """Per point, why it is `infeasible` (text; empty for the other points): the scaled
+    violation where it is above `ctol`, the residual amplitude of the zero-residual
+    condition (degrees) and each bound's largest excess (user units), e.g.
+    `"scaled violation 0.031 > ctol 1e-09; torque exceeds its bound by 1.2e+03 N m"`."""
+    codes = np.asarray(codes)
+    out = np.full(codes.shape, "", dtype=object)
+    for i in np.flatnonzero(codes == PointStatus.INFEASIBLE):
+        parts = []
+        scaled = float(fields["constraint_violation"][i])
+        if not scaled <= ctol:
+            parts.append(f"scaled violation {scaled:.3g} > ctol {ctol:g}")
+        residual = float(fields["constraint_residual"][i])
+        if np.isfinite(residual) and not scaled <= ctol:
+            parts.append(f"residual amplitude {np.rad2deg(residual):.3g} deg")
+        for name, (what, scale, unit) in _EXCESS.items():
+            excess = float(fields[name][i])
+            if excess > 0:
+                parts.append(f"{what} exceeds its bound by {excess * scale:.3g} {unit}")
+        out[i] = "; ".join(parts)
+    return out.astype(str)
+
+
 def mask_failed(fields: dict, codes, terms=()) -> dict:
     """`fields` (per-point arrays, leading axis = points, as `PointResult`'s) with NaN where a
     point's status makes a value meaningless (the table of the module's docstring); `terms`
@@ -103,6 +155,7 @@ def mask_failed(fields: dict, codes, terms=()) -> dict:
     criterion = nan_everywhere
     if any(term in _ROD_FORCE_TERMS for term in terms):
         criterion = rod
+    criterion = criterion | (codes == PointStatus.INFEASIBLE)
     masks = {"criterion": criterion, **{name: frame for name in _FRAME_FIELDS}}
     masks.update({name: rod for name in _ROD_FORCE_FIELDS})
     out = {}

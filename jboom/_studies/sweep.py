@@ -51,10 +51,19 @@ from .grid import (
     parse_values,
     product_points,
 )
-from .status import PointStatus, failure_counts, mask_failed, point_status
+from .status import (
+    PointStatus,
+    constrained_status,
+    failure_counts,
+    infeasible_reasons,
+    mask_failed,
+)
 
 __all__ = ["Group", "SweepConfig", "run_sweep", "sweep_config_from_mapping"]
 
+
+#: The bounds of a constrained problem: numeric axes (their presence is the group's).
+_BOUNDS = ("max_speed", "max_torque", "max_rod_force")
 
 #: A grid of more points than this is refused unless the runner's `force` is set.
 MAX_POINTS = 10**6
@@ -184,13 +193,18 @@ class SweepConfig:
             if option.sweep == "no" and value != option.default_for(self.problem.mode, "sweep"):
                 raise ParameterError(
                     f"{option.name} = {value!r} cannot run in a sweep yet: the batched solver "
-                    "(jboom.solve_batch) solves unconstrained boom-mode problems. Leave "
+                    "(jboom.solve_batch) solves boom-mode problems. Leave "
                     f"{option.name} out, or run jboom optimize for this case."
                 )
+        from .._problems.boom import check_constraint_method
+
         self.batch()  # every point's parameters are checked here
         for group in groups:
             try:
-                self.criterion(group)
+                criterion = self.criterion(group)
+                constraints = self.constraints(group)
+                if constraints is not None:
+                    check_constraint_method(constraints, criterion)
             except ParameterError as error:
                 raise ParameterError(f"{self._in_group(group)}{error}") from None
         self._check_memory()
@@ -434,6 +448,39 @@ class SweepConfig:
     def space(self, group: Group | None = None):
         return (group or self.groups[0]).problem.space()
 
+    def constraints(self, group: Group | None = None):
+        """The `jboom.MotionConstraints` of the points of `group` (default: the first), or
+        `None` without constraints: the group's (`zero_residual`, `constraint_method` and which
+        bounds are set are structural), with a leading axis of the group's points on each
+        swept bound (SI units), and the frame simulation of `jboom.constraint_simulation`
+        sized for the group's stiffest point and longest duration: one static setting, so one
+        compiled program for every chunk of the group."""
+        from .._problems.boom import constraint_simulation
+
+        group = group or self.groups[0]
+        constraints = group.problem.constraints()
+        if constraints is None:
+            return None
+        params, manoeuvre = self.batch(group.index)
+        lanes = self.lane_values(group.index)
+        bounds = {
+            name: OPTIONS[name].to_si(np.asarray(lanes[name], dtype=float))
+            for name in _BOUNDS
+            if name in lanes
+        }
+        space = group.problem.space()
+        simulation = constraint_simulation(params, np.asarray(manoeuvre.duration), space)
+        return dataclasses.replace(constraints, simulation=simulation, **bounds)
+
+    @property
+    def constrained(self) -> dict:
+        """What the sweep constrains: `{"zero_residual": in any group, "max_speed": set, ...}`
+        (the bounds are set in every group or in none)."""
+        problems = [group.problem for group in self.groups]
+        out = {"zero_residual": any(p.zero_residual for p in problems)}
+        out.update({name: getattr(self.problem, name) is not None for name in _BOUNDS})
+        return out
+
     # -- size -----------------------------------------------------------------------------
 
     def memory_estimate(self) -> int:
@@ -670,7 +717,8 @@ def _plan(config: SweepConfig, criterion) -> _Plan:
         params, manoeuvre = config.batch(group.index)
         steps = _equal_steps(params, manoeuvre.duration, runner)
         lanes = criterion if criterion is not None else config.criterion(group)
-        batches.append((params, manoeuvre, broadcast_batch(lanes, group.index.size)))
+        constraints = broadcast_batch(config.constraints(group), group.index.size)
+        batches.append((params, manoeuvre, broadcast_batch(lanes, group.index.size), constraints))
         frames.append(
             FrameSettings(
                 steps_per_period=runner["steps_per_period"],
@@ -744,7 +792,9 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
                     [lanes, np.full(runner["chunk_size"] - lanes.size, lanes[-1])]
                 )
                 t0 = time.perf_counter()
-                params, manoeuvre, lane_criterion = _take_points(plan.batches[g], padded)
+                params, manoeuvre, lane_criterion, constraints = _take_points(
+                    plan.batches[g], padded
+                )
                 result = solve_batch(
                     params,
                     manoeuvre,
@@ -753,6 +803,7 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
                     settings[g],
                     plan.frames[g],
                     devices,
+                    constraints=constraints,
                 )
                 fields = {k: v[: index.size] for k, v in point_fields(result).items()}
                 save_chunk(path, index, _widen(fields, n_control), config.hash)
@@ -770,9 +821,12 @@ def _run_locked(config, out, progress, devices, criterion, argv, overwrite) -> d
         else:
             raise ParameterError(f"the chunk files in {out / 'chunks'} do not agree; rerun.")
     seconds = time.perf_counter() - start
-    codes = point_status(fields["status"], fields["frame_ok"], fields["geometry_ok"])
+    codes = constrained_status(fields)
     terms = {*config.problem.weights, *(t for g in config.groups for t in g.problem.weights)}
     fields = mask_failed(fields, codes, tuple(sorted(terms)))
+    constrained = [c for c in map(config.constraints, config.groups) if c is not None]
+    if constrained:
+        fields["infeasible_reason"] = infeasible_reasons(fields, codes, constrained[0].solver.ctol)
     record = provenance(argv)
     dataset = build_dataset(config, fields, codes, PointStatus, record)
     write_netcdf(dataset, out / "sweep.nc")

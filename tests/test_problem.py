@@ -139,8 +139,6 @@ def test_a_wrong_value_names_the_key_the_range_and_the_unit(tmp_path, command, v
     ("args", "message"),
     [
         (["--mode", "cylinder"], "mode = 'cylinder' cannot run in a sweep yet"),
-        (["--zero-residual"], "zero_residual = True cannot run in a sweep yet"),
-        (["--max-speed", "50"], "max_speed = 50.0 cannot run in a sweep yet"),
         (["--gtol", "1e-8,1e-9"], "Invalid value for '--gtol'"),  # one number
         (["--max-iterations", "50,100"], "Invalid value for '--max-iterations'"),
     ],

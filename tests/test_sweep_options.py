@@ -144,7 +144,11 @@ def test_the_hash_covers_every_axis_and_not_force():
             "the sweep needs an estimated",
         ),
         (["--stiffness", "1e5,2e5", "--mode", "cylinder"], "cannot run in a sweep yet"),
-        (["--stiffness", "1e5,2e5", "--zero-residual"], "cannot run in a sweep yet"),
+        (
+            ["--stiffness", "1e5,2e5", "--zero-residual", "--constraint-method", "sqp"]
+            + ["--weight", "residual=1"],
+            "constraints with method='sqp' need a criterion without a simulated term",
+        ),
     ],
 )
 def test_bad_input_is_refused_before_anything_runs(tmp_path, args, message):

@@ -27,6 +27,14 @@ by $N$ before cutting them into chunks: lanes of one chunk need similar step cou
 default $n_p = 16$ the frame angle agrees with the adaptive rtol $10^{-10}$ solve to about
 $10^{-8}$ of its amplitude (see `docs/sweeps.md` for the measurement).
 
+**Constraints** (`constraints=jboom.MotionConstraints(...)`): each lane solves its
+constrained problem (`jboom.solve_motion`: SQP for the zero-residual condition alone with a
+simulation-free criterion, else the augmented Lagrangian), its bounds array leaves with one
+value per lane; which constraints are set, their simulation (static equal steps, sized for
+the batch's stiffest point) and the solver's settings are shared. The lane reports its
+remaining violations and whether they are within tolerance (`PointResult.feasible`); nothing
+is raised for a lane that cannot meet them.
+
 A frame-dependent criterion (e.g. `WeightedCriterion` with a `residual` term) simulates the
 frame inside the loss with its own `SimulationSettings`; its `fixed_steps` is static, so one
 compiled batch shares one step count in the loss (the sweep runner sizes it for the stiffest

@@ -134,15 +134,19 @@ class SweepConfig:
     for a weight of the criterion, `weight_<term>` (`weight_residual`). Numeric options of the
     model, the manoeuvre and the criterion vary between the lanes of one compiled program;
     the options that change its shape or structure (`Option.sweep == "group"`: `n_control`,
-    `degree`, `ends`, `monotone`, `frame_start`) split the grid into `groups`, one compiled
-    program each. A term of the criterion is in every point's program when it is given (fixed
-    or swept), also where its weight is 0.
+    `degree`, `ends`, `monotone`, `frame_start`, `zero_residual`, `constraint_method`) split
+    the grid into `groups`, one compiled program each. A term of the criterion is in every
+    point's program when it is given (fixed or swept), also where its weight is 0; so is a
+    bound (`max_speed`, `max_torque`, `max_rod_force`), whose values are per-lane data
+    (`constraints`).
 
     Validated at construction, before anything is computed or written: every point's values,
     every group's problem (its error names the group), the grid's size (at most `MAX_POINTS`
     points) and its estimated memory (`memory_estimate`, at most the machine's), both unless
-    `force`; an option the batched solver cannot run yet (`Option.sweep == "no"`, e.g. `mode`,
-    the constraints) is refused unless at its default."""
+    `force`; a constraint method that cannot solve a group's criterion
+    (`jboom._problems.boom.check_constraint_method`); an option the batched solver cannot run
+    yet (`Option.sweep == "no"`: `mode`) is refused unless at its default. Bounds that no
+    motion of a point meets are not refused: that point ends `infeasible`."""
 
     axes: tuple[Axis, ...]
     problem: Problem | Mapping = dataclasses.field(default_factory=dict)

@@ -171,10 +171,11 @@ def _assert_equals_single(ds, point, run):
 
 @pytest.fixture(scope="module")
 def zero_residual(tmp_path_factory):
-    """The zero-residual condition (SQP) over two stiffnesses: one group, two lanes."""
+    """With and without the zero-residual condition (SQP) over two stiffnesses: two groups
+    of two lanes."""
     out = tmp_path_factory.mktemp("sweep") / "zero_residual"
     config = SweepConfig.from_mapping(
-        {"stiffness": "1e6,4e6", "zero_residual": True, "chunk_size": 2, **SMALL}
+        {"zero_residual": [False, True], "stiffness": "1e6,4e6", "chunk_size": 2, **SMALL}
     )
     summary = run_sweep(config, out, progress=False)
     return config, summary, load_sweep(out)
@@ -184,10 +185,9 @@ def zero_residual(tmp_path_factory):
 @pytest.mark.parametrize("stiffness", [1e6, 4e6])
 def test_zero_residual_points_equal_jboom_optimize(zero_residual, stiffness):
     config, summary, ds = zero_residual
-    assert summary["ok"] == 2 and len(config.groups) == 1
-    _assert_equals_single(
-        ds, {"stiffness": stiffness}, _single(stiffness=stiffness, zero_residual=True)
-    )
+    assert summary["ok"] == 4 and len(config.groups) == 2
+    point = {"zero_residual": "true", "stiffness": stiffness}
+    _assert_equals_single(ds, point, _single(stiffness=stiffness, zero_residual=True))
 
 
 @pytest.mark.slow
@@ -195,16 +195,24 @@ def test_the_zero_residual_dataset_holds_the_remaining_amplitude(zero_residual):
     config, summary, ds = zero_residual
     assert ds["constraint_residual"].attrs["units"] == "degree"
     # A_res <= ctol d (d = S / (c l2^2), the static deflection), in degrees
-    params = config.batch()[0]
+    params = config.batch(config.groups[1].index)[0]
     d = np.rad2deg(np.asarray(params.static_moment / params.frame_spring_stiffness))
-    assert np.all(ds["constraint_residual"].values <= 1e-9 * d)
-    assert np.all(ds["constraint_violation"].values <= 1e-9)
-    assert ds["feasible"].values.tolist() == [1, 1]
-    assert ds["infeasible_reason"].values.tolist() == ["", ""]
+    constrained = ds.sel(zero_residual="true")
+    assert np.all(constrained["constraint_residual"].values <= 1e-9 * d)
+    assert np.all(constrained["constraint_violation"].values <= 1e-9)
+    # the frame's response to each optimum (its own integration) is at rest too
+    assert np.all(constrained["residual_amplitude"].values < 1e-6 * d)
+    # the group without the condition: nothing to measure, nothing violated
+    free = ds.sel(zero_residual="false")
+    assert np.all(np.isnan(free["constraint_residual"].values))
+    assert np.all(np.isnan(free["constraint_violation"].values))
+    assert np.all(free["residual_amplitude"].values > 1e-3 * d)
+    assert ds["feasible"].values.ravel().tolist() == [1, 1, 1, 1]
+    assert ds["infeasible_reason"].values.ravel().tolist() == ["", "", "", ""]
     for name in ("speed_excess", "torque_excess", "rod_force_excess"):
         assert name not in ds  # bounds the sweep does not set
-    # the frame's response to each optimum (its own integration) is at rest too
-    assert np.all(ds["residual_amplitude"].values < 1e-6 * d)
+    # the price of zero residual: a higher RMS torque at every stiffness
+    assert np.all(constrained["criterion"].values > free["criterion"].values)
 
 
 @pytest.fixture(scope="module")

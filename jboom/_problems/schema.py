@@ -503,7 +503,7 @@ OPTIONS: dict[str, Option] = {
             "End the move with the frame at rest "
             "in its equilibrium (no residual vibration), exactly up to a reported violation "
             "(docs/constraints.md)",
-            sweep="no",
+            sweep="group",
         ),
         Option(
             "max_speed",
@@ -518,7 +518,7 @@ OPTIONS: dict[str, Option] = {
             noun="bound",
             optional=True,
             none="no bound",
-            sweep="no",
+            sweep="axis",
         ),
         Option(
             "max_torque",
@@ -532,7 +532,7 @@ OPTIONS: dict[str, Option] = {
             noun="bound",
             optional=True,
             none="no bound",
-            sweep="no",
+            sweep="axis",
         ),
         Option(
             "max_rod_force",
@@ -546,7 +546,7 @@ OPTIONS: dict[str, Option] = {
             noun="bound",
             optional=True,
             none="no bound",
-            sweep="no",
+            sweep="axis",
         ),
         Option(
             "constraint_method",
@@ -557,7 +557,7 @@ OPTIONS: dict[str, Option] = {
             "auto (SQP for zero_residual alone with a simulation-free criterion, else the "
             "augmented Lagrangian), augmented_lagrangian or sqp",
             choices=CONSTRAINT_METHODS,
-            sweep="no",
+            sweep="group",
         ),
         Option(
             "frame_start",

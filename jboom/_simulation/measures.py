@@ -276,9 +276,9 @@ def _deflection(params, x: _State):
 
 #: The quantities whose extremes are located, each as (value, rate) of a `_State`.
 _QUANTITIES = {
+    "psi": _psi,
     "alpha": _alpha,
     "phi": _phi,
-    "psi": _psi,
     "torque": _torque,
     "torque_rate": _torque_rate,
     "rod_force": _rod_force,
@@ -295,17 +295,16 @@ def _capacity(n_steps: int) -> int:
     return min(n_steps, n_steps // 4 + 8)
 
 
-def _turning_points(evaluate, n_steps: int, dtype, bisections: int = _BISECTIONS):
+def _turning_points(evaluate, n_steps: int, dtype, n: int, bisections: int = _BISECTIONS):
     """Per quantity (rows) and step (columns): the values at both ends of the step and at the
     root of the quantity's rate inside it where the rate changes sign, elsewhere the left
-    end's value. `evaluate(s, steps)` gives (values, rates) with quantity $q$ at `s[q]` of the
-    steps `steps[q]` (all steps if None).
+    end's value. `evaluate(s, steps)` gives (values, rates) of the `n` quantities, quantity $q$
+    at `s[q]` of the steps `steps[q]` (all steps if None).
 
     The steps where a rate changes sign are gathered (at most `_capacity` per quantity: a
     quantity with more turning points than that is not resolved by the grid, and its values
     are NaN); each root is bracketed by `bisections` bisection steps and then taken where the
     secant through the bracket's rates vanishes (inside the bracket)."""
-    n = len(_QUANTITIES)
     ends = jnp.broadcast_to(jnp.asarray([_INSIDE, 1 - _INSIDE], dtype)[:, None], (n, 2, n_steps))
     values, rates = evaluate(ends, None)
     value_left, value_right = values[:, 0], values[:, 1]
@@ -441,7 +440,7 @@ def dense_samples(params: BoomParameters, motion, t, phi, phi_dot, points: int =
 
 
 @eqx.filter_jit
-def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
+def measure(params: BoomParameters, motion, t, phi, phi_dot, *, extremes=None) -> Measures:
     """The measures of `motion` (see the module's docstring) from the frame's solution saved at
     the times `t`.
 
@@ -453,6 +452,11 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
       grid that resolves the frame.
     - `phi`, `phi_dot`: $\\varphi$ (rad) and $\\dot\\varphi$ (rad/s) at `t`, e.g. from
       `jboom.simulate(params, motion, n_save=save_points_for(params, T))`.
+    - `extremes` (static): the quantities whose extremes are located, a tuple of `"alpha"`,
+      `"phi"`, `"psi"`, `"torque"`, `"torque_rate"`, `"rod_force"`, `"stroke_speed"`,
+      `"power"`, `"deflection"` (default: all); $\\psi$'s always are. The fields that need another
+      quantity's extremes are NaN (the RMS values, the residual amplitude and $\\psi$'s fields
+      are always computed).
 
     **Returns:** a `Measures` of scalars. Pure; jitted; works under `vmap` (over parameters,
     motions and solutions alike).
@@ -461,22 +465,31 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot) -> Measures:
     t0, h = t[:-1], jnp.diff(t)
     derivatives, coefficients = _interpolant(params, motion, t, phi, phi_dot)
 
+    # psi first (row 0): its extremes give the cylinder's lengths and its reversal
+    names = tuple(_QUANTITIES) if extremes is None else ("psi", *sorted(set(extremes) - {"psi"}))
+    unknown = sorted(set(names) - set(_QUANTITIES))
+    if unknown:
+        raise ValueError(f"unknown quantities {unknown}; known: {list(_QUANTITIES)}")
+    functions = [_QUANTITIES[name] for name in names]
+
     def evaluate(s, steps):
         if steps is None:
             x = _state(derivatives, t0, h, coefficients, s)
         else:
             x = _state(derivatives, t0[steps], h[steps], coefficients[:, steps], s)
-        rows = [jax.tree.map(lambda a, q=q: a[q], x) for q in range(len(_QUANTITIES))]
-        pairs = [f(params, row) for f, row in zip(_QUANTITIES.values(), rows, strict=True)]
+        rows = [jax.tree.map(lambda a, q=q: a[q], x) for q in range(len(names))]
+        pairs = [f(params, row) for f, row in zip(functions, rows, strict=True)]
         return jnp.stack([v for v, _ in pairs]), jnp.stack([r for _, r in pairs])
 
     smooth = isinstance(motion, BoomMotion) and motion.degree >= 5  # every rate continuous
     bisections = _SMOOTH_BISECTIONS if smooth else _BISECTIONS
-    left, root, right = _turning_points(evaluate, t0.size, t.dtype, bisections)
+    left, root, right = _turning_points(evaluate, t0.size, t.dtype, len(names), bisections)
     candidates = jnp.concatenate([left, root, right], axis=1)
-    low = dict(zip(_QUANTITIES, jnp.min(candidates, axis=1), strict=True))
-    high = dict(zip(_QUANTITIES, jnp.max(candidates, axis=1), strict=True))
-    row = list(_QUANTITIES).index("psi")
+    nan = jnp.full((), jnp.nan, t.dtype)
+    lows, highs = jnp.min(candidates, axis=1), jnp.max(candidates, axis=1)
+    low = dict.fromkeys(_QUANTITIES, nan) | dict(zip(names, lows, strict=True))
+    high = dict.fromkeys(_QUANTITIES, nan) | dict(zip(names, highs, strict=True))
+    row = 0  # psi
     psi_direction = jnp.sign(right[row, -1] - left[row, 0])
     reversal = _reversal(left[row], root[row], right[row, -1:], psi_direction)
 

@@ -93,6 +93,8 @@ __all__ = [
     "solve_point",
 ]
 
+#: The quantities whose extremes a point reports (`jboom.measure`'s `extremes`).
+_EXTREMES = ("phi", "psi", "torque", "rod_force")
 #: Below this, sin(psi) or the cylinder length makes eq. (3) singular (as `check_geometry`).
 _GEOMETRY_MARGIN = 1e-6
 
@@ -281,8 +283,10 @@ def solve_point(
         params, motion, constraints, frame.frame_start, result.violation
     )
     n_steps, succeeded, (t_g, phi_g, dphi_g) = _frame_response(params, motion, frame)
-    m = measure(params, motion, t_g, phi_g, dphi_g)
-    finite = jnp.all(jnp.stack([jnp.isfinite(x) for x in jax.tree.leaves(m)]))
+    m = measure(params, motion, t_g, phi_g, dphi_g, extremes=_EXTREMES)
+    reported = (m.peak_torque, m.peak_rod_force, m.rms_rod_force, m.phi_min, m.phi_max)
+    reported += (m.deflection_rms, m.residual_amplitude, m.psi_min, m.psi_max, m.length_min)
+    finite = jnp.all(jnp.isfinite(jnp.stack(reported)))
     if frame.n_save > 0:
         t_save = jnp.linspace(0.0, 1.0, frame.n_save) * motion.duration
         alpha_save = motion(t_save)

@@ -95,8 +95,7 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
     strictly decreasing and its root lies in the bracket
     $\\varphi_0 + [(-S\\cos\\alpha - w)/k,\\; (-S\\cos\\alpha + w)/k]$. A safeguarded Newton
     iteration (a Newton step where it stays inside the shrinking bracket, bisection otherwise)
-    converges for every admissible stiffness, quadratically for stiff bases; it stops when
-    its steps fall below round-off, after at most `iterations`.
+    converges for every admissible stiffness, quadratically for stiff bases.
     Derivatives use the implicit function theorem (`jax.lax.custom_root`).
     """
     alpha = jnp.asarray(alpha, dtype=params.stiffness.dtype)
@@ -111,11 +110,8 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
         offset = -holding_torque(params, alpha) / k
         lo, hi = phi0 + offset - w / k, phi0 + offset + w / k
 
-        # The step below which phi has converged: a few ulps of the root's scale.
-        tolerance = 4 * jnp.finfo(guess.dtype).eps * (jnp.abs(guess) + w / k)
-
-        def step(state):
-            i, phi, lo, hi, _ = state
+        def step(_, state):
+            phi, lo, hi = state
             r = f(phi)
             lo = jnp.where(r > 0, phi, lo)  # r decreasing: r > 0 means the root is above
             hi = jnp.where(r < 0, phi, hi)
@@ -124,17 +120,10 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
             # Inclusive: once converged, phi sits on a bracket end and the Newton step is
             # below round-off; a strict test would then bisect away from the root.
             inside = (newton >= lo) & (newton <= hi)
-            new = jnp.where(inside, newton, 0.5 * (lo + hi))
-            return i + 1, new, lo, hi, jnp.max(jnp.abs(new - phi) - tolerance)
+            return jnp.where(inside, newton, 0.5 * (lo + hi)), lo, hi
 
-        def unconverged(state):
-            i, *_, excess = state
-            return (i < iterations) & (excess > 0)
-
-        # Up to `iterations` steps, stopping after the first step below round-off (under
-        # `vmap`, once every lane's is).
-        first = step((0, guess, lo, hi, jnp.asarray(jnp.inf, guess.dtype)))
-        return jax.lax.while_loop(unconverged, step, first)[1]
+        phi, _, _ = jax.lax.fori_loop(0, iterations, step, (guess, lo, hi))
+        return phi
 
     def tangent_solve(g, y):
         return y / jax.grad(lambda p: jnp.sum(g(p)))(jnp.zeros_like(y))

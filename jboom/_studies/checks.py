@@ -238,12 +238,18 @@ def _test_motion(kind: str, duration: float):
     return space.motion(np.asarray(free), manoeuvre)
 
 
-def _wiggled_motion(duration: float):
-    """A motion of 14 control points that overshoots its end and reverses a little."""
-    space = SplineSpace(n_control=14)
-    manoeuvre = _manoeuvre(duration)
+def _wiggled_free(space: SplineSpace, manoeuvre):
+    """Free control points of `space` near the straight start, wiggled so that the motion
+    overshoots its end and reverses a little."""
     free = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
-    return space.motion(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)), manoeuvre)
+    return np.asarray(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)))
+
+
+def _wiggled_motion(duration: float, n_control: int = 14):
+    """A motion of `n_control` control points that overshoots its end and reverses a little."""
+    space = SplineSpace(n_control=n_control)
+    manoeuvre = _manoeuvre(duration)
+    return space.motion(_wiggled_free(space, manoeuvre), manoeuvre)
 
 
 #: (motion, T s, frame start) of the frame histories
@@ -357,10 +363,7 @@ def frame_terms_ivp() -> list[ValidationRow]:
     from ..reference.frame import frame_reference
 
     params = BoomParameters()
-    space = SplineSpace(n_control=12)
-    manoeuvre = _manoeuvre(1.0)
-    free = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
-    motion = space.motion(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)), manoeuvre)
+    motion = _wiggled_motion(1.0, n_control=12)
     names = {"deflection": "deflection_rms", "rms_rod_force": "rms_rod_force",
              "residual": "residual_amplitude"}  # fmt: skip
     units = {"deflection": "rad", "rms_rod_force": "N", "residual": "rad"}
@@ -454,8 +457,7 @@ def gradient_frame_terms() -> list[ValidationRow]:
     params = BoomParameters()
     space = SplineSpace(n_control=12)
     manoeuvre = _manoeuvre(1.0)
-    free = space.free_part(space.initial_coefficients(manoeuvre.alpha_start, manoeuvre.alpha_end))
-    free = np.asarray(free + 0.03 * np.sin(1.7 * np.arange(space.n_free)))
+    free = _wiggled_free(space, manoeuvre)
     terms = [name for name, (_, simulated) in TERMS.items() if simulated]
     fixed = SimulationSettings(fixed_steps=fixed_steps_for(params, 1.0))
     criterion = WeightedCriterion(dict.fromkeys(terms, 1.0), simulation=fixed)

@@ -386,3 +386,31 @@ def test_static_frame_angle_stays_converged_with_few_iterations(iterations, c):
         expected = reference_static_angle(alpha, c=c)
         got = float(jboom.static_frame_angle(p, alpha, iterations=iterations))
         assert got == pytest.approx(expected, rel=1e-13, abs=1e-15)
+
+
+@pytest.mark.parametrize("q", [0.2, 0.5, 0.9, 0.99, 0.999, 1 - 1e-6])
+def test_static_frame_angle_default_steps_converge_up_to_the_stability_limit(q):
+    """The default number of Newton steps reaches round-off over every boom angle for bases
+    as soft as q = m2 g arm / (c l2^2) = 1 - 1e-6, where the root can lie within 1e-6 rad
+    of a bracket end (cos(phi) near -1) and unclipped Newton steps overshoot it."""
+    c = 1962.0 / (4.0 * q)  # m2 g arm = 1962 N m, l2 = 2 m
+    p = jboom.BoomParameters(stiffness=c)
+    alphas = np.deg2rad(np.linspace(-180.0, 180.0, 73))
+    expected = np.array([reference_static_angle(a, c=c) for a in alphas])
+    got = np.asarray(_static_angle(p, jnp.asarray(alphas)))
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
+def test_static_frame_angle_of_an_element_does_not_depend_on_its_batch():
+    """Each element stops on its own: batched with soft bases (which take more steps), an
+    element's value is bit for bit its value in a batch of stiff bases of the same shape."""
+    alphas = np.deg2rad(np.linspace(-60.0, 120.0, 7))
+    batch = jax.jit(
+        jax.vmap(lambda c: jboom.static_frame_angle(jboom.BoomParameters(stiffness=c), alphas))
+    )
+    with_soft = np.asarray(batch(jnp.asarray([5e5, 1962.0 / (4 * 0.99), 1e7, 1962.0 / 2])))
+    stiff_only = np.asarray(batch(jnp.asarray([5e5, 1e7, 1e7, 5e5])))
+    assert with_soft[0].tolist() == stiff_only[0].tolist()
+    assert with_soft[2].tolist() == stiff_only[2].tolist()
+    expected = [reference_static_angle(a, c=1e7) for a in alphas]
+    np.testing.assert_allclose(with_soft[2], expected, rtol=0, atol=1e-13)

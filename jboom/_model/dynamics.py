@@ -22,6 +22,7 @@ from .._errors import GeometryError
 from .parameters import BoomParameters
 
 __all__ = [
+    "EQUILIBRIUM_ITERATIONS",
     "boom_torque",
     "check_geometry",
     "cylinder_length",
@@ -84,7 +85,12 @@ def rod_force(params: BoomParameters, torque, psi):
     return torque / lever
 
 
-def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
+#: Most Newton steps of `static_frame_angle` (enough for every admissible stiffness but within
+#: 1e-6 of the stability limit $c l_2^2 = m_2 g\,\mathrm{arm}$).
+EQUILIBRIUM_ITERATIONS = 16
+
+
+def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = EQUILIBRIUM_ITERATIONS):
     """The frame's static equilibrium $\\varphi_{eq}(\\alpha)$ under the holding torque of a boom
     at rest at angle `alpha`: the root of (2b) with $\\ddot\\varphi = 0$,
 
@@ -93,43 +99,55 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = 60):
 
     solved exactly (not only linearised). Since $k > w$ (checked by `BoomParameters`), $r$ is
     strictly decreasing and its root lies in the bracket
-    $\\varphi_0 + [(-S\\cos\\alpha - w)/k,\\; (-S\\cos\\alpha + w)/k]$. A safeguarded Newton
-    iteration (a Newton step where it stays inside the shrinking bracket, bisection otherwise)
-    converges for every admissible stiffness, quadratically for stiff bases.
+    $\\varphi_0 + [(-S\\cos\\alpha - w)/k,\\; (-S\\cos\\alpha + w)/k]$. Newton's method
+    from the linearised root, each step clipped into the bracket (which shrinks to the iterates
+    on either side of the root), converges quadratically: its error obeys
+    $e_{n+1} \\le \\frac{q}{2(1-q)} e_n^2$ with $q = w/k$ and starts below the bracket's width
+    $2q$. Each element stops once its step is at round-off (4 ulp of $|\\varphi| + w/k$):
+    3-4 steps for the paper's $q \\approx 10^{-3}$, at most `iterations` (static, default
+    `EQUILIBRIUM_ITERATIONS`, round-off for every $q \\le 1 - 10^{-6}$: tests/test_dynamics.py).
+    An element's value does not depend on the others of its array or batch: the loop runs
+    until every element has stopped, and a stopped element is left as it is.
     Derivatives use the implicit function theorem (`jax.lax.custom_root`).
     """
     alpha = jnp.asarray(alpha, dtype=params.stiffness.dtype)
     k = params.frame_spring_stiffness
     w = params.frame_gravity_moment
     phi0 = params.frame_rest_angle
+    load = -holding_torque(params, alpha)
 
     def residual(phi):
-        return -holding_torque(params, alpha) - w * jnp.cos(phi) - k * (phi - phi0)
+        return load - w * jnp.cos(phi) - k * (phi - phi0)
 
-    def safeguarded_newton(f, guess):
-        offset = -holding_torque(params, alpha) / k
-        lo, hi = phi0 + offset - w / k, phi0 + offset + w / k
+    def clipped_newton(f, guess):
+        lo, hi = phi0 + (load - w) / k, phi0 + (load + w) / k
+        scale = 4 * jnp.finfo(guess.dtype).eps
+        active = jnp.ones(jnp.shape(guess), bool)
 
-        def step(_, state):
-            phi, lo, hi = state
+        def unfinished(state):
+            _, _, _, active, count = state
+            return jnp.any(active) & (count < iterations)
+
+        def step(state):
+            phi, lo, hi, active, count = state
             r = f(phi)
             lo = jnp.where(r > 0, phi, lo)  # r decreasing: r > 0 means the root is above
             hi = jnp.where(r < 0, phi, hi)
-            slope = -k + w * jnp.sin(phi)
-            newton = phi - r / slope
-            # Inclusive: once converged, phi sits on a bracket end and the Newton step is
-            # below round-off; a strict test would then bisect away from the root.
-            inside = (newton >= lo) & (newton <= hi)
-            return jnp.where(inside, newton, 0.5 * (lo + hi)), lo, hi
+            newton = phi - r / (-k + w * jnp.sin(phi))
+            # A step beyond the bracket lands on its end: where the root lies close to an end
+            # (cos(phi) near -1 for a soft base) Newton overshoots it slightly.
+            newton = jnp.clip(newton, lo, hi)
+            moving = jnp.abs(newton - phi) > scale * (jnp.abs(phi) + w / k)
+            return jnp.where(active, newton, phi), lo, hi, active & moving, count + 1
 
-        phi, _, _ = jax.lax.fori_loop(0, iterations, step, (guess, lo, hi))
-        return phi
+        state = (guess, lo, hi, active, 0)
+        return jax.lax.while_loop(unfinished, step, state)[0]
 
     def tangent_solve(g, y):
         return y / jax.grad(lambda p: jnp.sum(g(p)))(jnp.zeros_like(y))
 
-    linear = phi0 + (-holding_torque(params, alpha) - w * jnp.cos(phi0)) / k
-    return jax.lax.custom_root(residual, linear, safeguarded_newton, tangent_solve)
+    linear = phi0 + (load - w * jnp.cos(phi0)) / k
+    return jax.lax.custom_root(residual, linear, clipped_newton, tangent_solve)
 
 
 def frame_natural_frequency(params: BoomParameters, mode: str = "boom"):

@@ -45,6 +45,7 @@ import numpy as np
 
 from .._errors import ParameterError, SimulationError
 from .._model.dynamics import (
+    EQUILIBRIUM_ITERATIONS,
     boom_torque,
     cylinder_length,
     frame_acceleration,
@@ -471,7 +472,7 @@ def frame_measures(
     frame_start: str = "zero",
     n_grid: int = 201,
     settings: SimulationSettings = SimulationSettings(),
-    equilibrium_iterations: int = 8,
+    equilibrium_iterations: int = EQUILIBRIUM_ITERATIONS,
     end_only: bool = False,
     integrals: tuple[str, ...] = FRAME_INTEGRALS,
 ) -> FrameMeasures:
@@ -489,10 +490,9 @@ def frame_measures(
     a criterion that needs nothing else (the residual vibration): a much smaller integration. The
     mean squares are then NaN and `rod_force` is empty.
 
-    `equilibrium_iterations`: safeguarded-Newton iterations for $\\varphi_{eq}(\\alpha(t))$ at
-    every stage of the solver (the iteration converges quadratically from its linearised start,
-    whose error is of order $(m_2 g\\,\\mathrm{arm}/c l_2^2)^2$: 8 is round-off for every
-    admissible stiffness that is not close to the stability limit).
+    `equilibrium_iterations`: Newton steps of `jboom.static_frame_angle` for
+    $\\varphi_{eq}(\\alpha(t))$ at every stage of the solver (its default: round-off for every
+    admissible stiffness).
     """
     check_frame_start(frame_start)
     unknown = sorted(set(integrals) - set(FRAME_INTEGRALS))

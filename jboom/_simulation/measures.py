@@ -38,7 +38,8 @@ $\\psi$ sweeps).
 **RMS values.** $M$ and $\\dot M$ by the motion's own quadrature (`on_quadrature`: Gauss-Legendre
 on each smooth piece of the motion, exact to round-off for a spline); the terms that depend on
 $\\varphi$ by 4-point Gauss-Legendre on each step of the interpolant (error $O(h^8)$, below the
-interpolant's).
+interpolant's), with $\\varphi_{eq}(\\alpha(t))$ of the deflection exact at the saved times and
+cubic Hermite between them.
 """
 
 from __future__ import annotations
@@ -269,9 +270,33 @@ def _deflection(params, x: _State):
     (the implicit function theorem on the equilibrium of (2b))."""
     alpha, alpha_dot = x.alpha[0], x.alpha[1]
     phi_eq = static_frame_angle(params, alpha)
+    return x.phi - phi_eq, x.phi_dot - _equilibrium_slope(params, alpha, phi_eq) * alpha_dot
+
+
+def _equilibrium_slope(params, alpha, phi_eq):
+    """$\\varphi_{eq}'(\\alpha)$ (see `_deflection`)."""
     k, w = params.frame_spring_stiffness, params.frame_gravity_moment
-    slope = params.static_moment * jnp.sin(alpha) / (k - w * jnp.sin(phi_eq))
-    return x.phi - phi_eq, x.phi_dot - slope * alpha_dot
+    return params.static_moment * jnp.sin(alpha) / (k - w * jnp.sin(phi_eq))
+
+
+def _equilibrium_on_steps(params, derivatives, t, s):
+    """$\\varphi_{eq}(\\alpha(t))$ at the normalised times `s` (shape `(m, 1)`) of every saved
+    step: the cubic Hermite interpolant of its exact values and rates at the saved times.
+    $\\varphi_{eq}(\\alpha(t))$ varies at the motion's pace, not the frame's: on a step $h$ the
+    interpolant's error $h^4 \\max|\\tfrac{d^4}{dt^4}\\varphi_{eq}|/384$ lies far below that of
+    the frame's own interpolant (module docstring)."""
+    alpha, alpha_dot = derivatives(t, 2)
+    phi_eq = static_frame_angle(params, alpha)
+    rate = _equilibrium_slope(params, alpha, phi_eq) * alpha_dot
+    h = jnp.diff(t)
+    y0, y1, v0, v1 = phi_eq[:-1], phi_eq[1:], rate[:-1] * h, rate[1:] * h
+    s2, s3 = s * s, s * s * s
+    return (
+        y0 * (2 * s3 - 3 * s2 + 1)
+        + v0 * (s3 - 2 * s2 + s)
+        + y1 * (3 * s2 - 2 * s3)
+        + v1 * (s3 - s2)
+    )
 
 
 #: The quantities whose extremes are located, each as (value, rate) of a `_State`.
@@ -299,13 +324,13 @@ def _turning_points(evaluate, n_steps: int, dtype, n: int, bisections: int = _BI
     """Per quantity (rows) and step (columns): the values at both ends of the step and at the
     root of the quantity's rate inside it where the rate changes sign, elsewhere the left
     end's value. `evaluate(s, steps)` gives (values, rates) of the `n` quantities, quantity $q$
-    at `s[q]` of the steps `steps[q]` (all steps if None).
+    at `s[q]` of the steps `steps[q]`, or every quantity at `s` of every step (`steps` None).
 
     The steps where a rate changes sign are gathered (at most `_capacity` per quantity: a
     quantity with more turning points than that is not resolved by the grid, and its values
     are NaN); each root is bracketed by `bisections` bisection steps and then taken where the
     secant through the bracket's rates vanishes (inside the bracket)."""
-    ends = jnp.broadcast_to(jnp.asarray([_INSIDE, 1 - _INSIDE], dtype)[:, None], (n, 2, n_steps))
+    ends = jnp.broadcast_to(jnp.asarray([_INSIDE, 1 - _INSIDE], dtype)[:, None], (2, n_steps))
     values, rates = evaluate(ends, None)
     value_left, value_right = values[:, 0], values[:, 1]
     rate_left, rate_right = rates[:, 0], rates[:, 1]
@@ -473,12 +498,13 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot, *, extremes=None) -
     functions = [_QUANTITIES[name] for name in names]
 
     def evaluate(s, steps):
-        if steps is None:
+        if steps is None:  # one state for every quantity
             x = _state(derivatives, t0, h, coefficients, s)
+            pairs = [f(params, x) for f in functions]
         else:
             x = _state(derivatives, t0[steps], h[steps], coefficients[:, steps], s)
-        rows = [jax.tree.map(lambda a, q=q: a[q], x) for q in range(len(names))]
-        pairs = [f(params, row) for f, row in zip(functions, rows, strict=True)]
+            rows = [jax.tree.map(lambda a, q=q: a[q], x) for q in range(len(names))]
+            pairs = [f(params, row) for f, row in zip(functions, rows, strict=True)]
         return jnp.stack([v for v, _ in pairs]), jnp.stack([r for _, r in pairs])
 
     smooth = isinstance(motion, BoomMotion) and motion.degree >= 5  # every rate continuous
@@ -496,7 +522,8 @@ def measure(params: BoomParameters, motion, t, phi, phi_dot, *, extremes=None) -
     nodes, weights = np.polynomial.legendre.leggauss(_GAUSS_POINTS)
     x = _state(derivatives, t0, h, coefficients, 0.5 * (1 + nodes)[:, None])
     step_weights = 0.5 * weights[:, None] * h / (t[-1] - t[0])
-    force, deflection = _rod_force(params, x)[0], _deflection(params, x)[0]
+    force = _rod_force(params, x)[0]
+    deflection = x.phi - _equilibrium_on_steps(params, derivatives, t, 0.5 * (1 + nodes)[:, None])
     alpha_start, alpha_end = motion(t[0]), motion(t[-1])
     psi_low, psi_high = low["psi"], high["psi"]
     cos_max = -_min_sin(psi_low - 0.5 * jnp.pi, psi_high - 0.5 * jnp.pi)

@@ -6,9 +6,11 @@ Dimensions are the swept parameters (coordinates: their values, in the user's un
 on every axis that splits the grid into groups), plus `control` (spline control points) and `time_fraction` (t/T, when
 trajectories are saved). Variables: the criterion and the frame's measures (angles in
 degrees; NaN where a point's status makes a value meaningless), each point's `status`, the
-optimizer's status and the flags (flag variables). Attributes: `Conventions`, the
+optimizer's status and the flags (flag variables), each point's `n_control` (its group's, unless
+it is swept). Attributes: `Conventions`, the
 configuration and the provenance (as JSON and as one attribute per value), the configuration's
-hash, the criterion's name and definition, the number of groups and the jboom version."""
+hash, the criterion's name and definition, the `mode` and `frame_start` (swept, one value, or
+each group's), the number of groups and the jboom version."""
 
 from __future__ import annotations
 
@@ -166,6 +168,29 @@ def _group_axes(config) -> set[str]:
     return {a.name for a in config.axes if axis_option(a.name).sweep == "group"}
 
 
+def _group_text(config, name: str) -> str:
+    """The value of the option `name` as an attribute: `"swept (coordinate NAME)"`, the one
+    value of every group, or each group's (e.g. `frame_start` by `mode`: `"mode=boom: zero;
+    mode=cylinder: equilibrium"`)."""
+    if name in (a.name for a in config.axes):
+        return f"swept (coordinate {name})"
+    values = {}
+    for group in config.groups:
+        label = ", ".join(f"{k}={v}" for k, v in group.values.items())
+        values.setdefault(label, str(getattr(group.problem, name)))
+    if len(set(values.values())) == 1:
+        return next(iter(values.values()))
+    return "; ".join(f"{label}: {value}" for label, value in values.items())
+
+
+def _n_control(config, dims, shape) -> tuple:
+    """Each point's number of control points, its group's (`SweepConfig.space`)."""
+    n = np.zeros(config.n_points, dtype=np.int32)
+    for group in config.groups:
+        n[group.index] = config.space(group).n_control
+    return dims, n.reshape(shape), {"long_name": "control points of the point's spline of alpha"}
+
+
 def _coordinate(axis, option) -> tuple:
     """The coordinate of a swept `axis` of `option`: its values (text for a categorical axis,
     `"true"`/`"false"` for a boolean one), `long_name`, `spacing`, `units` from the schema and,
@@ -256,6 +281,8 @@ def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenan
     for field, (name, long_name, off, on) in FLAGS.items():
         data[name] = _flag(dims, fields[field].reshape(shape), long_name, [off, on])
     data.update(_constraint_variables(config, fields, dims, shape))
+    if "n_control" not in dims:  # else its coordinate
+        data["n_control"] = _n_control(config, dims, shape)
     n_control = fields["coefficients"].shape[-1]
     coords["control"] = (
         "control",
@@ -299,12 +326,8 @@ def build_dataset(config, fields: dict[str, np.ndarray], status, kinds, provenan
         "provenance": json.dumps(provenance),
         "criterion_name": config.criterion_name,
         "criterion_definition": config.criterion_definition,
-        "mode": "boom",
-        "frame_start": (
-            "swept (coordinate frame_start)"
-            if "frame_start" in dims
-            else config.problem.frame_start
-        ),
+        "mode": _group_text(config, "mode"),
+        "frame_start": _group_text(config, "frame_start"),
         "groups": len(config.groups),
         "groups_comment": (
             "points that share one compiled program: one per combination of the values of "

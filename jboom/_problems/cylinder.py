@@ -93,7 +93,10 @@ def cylinder_end_angles(params: BoomParameters, manoeuvre: Manoeuvre):
     return psi_start, psi_end
 
 
-def _check_held_stability(params: BoomParameters):
+def check_held_stability(params: BoomParameters):
+    """Raise `ParameterError` unless the frame's angular spring $c l_2^2$ exceeds
+    $S + m_2 g\\,\\mathrm{arm}$ (concrete values; elementwise for a batch): below it the
+    cylinder-held equilibrium may not be unique."""
     k = concrete_or_none(params.frame_spring_stiffness)
     bound = concrete_or_none(params.static_moment + params.frame_gravity_moment)
     if k is not None and bound is not None and not np.all(k > bound):
@@ -132,7 +135,7 @@ def evaluate_cylinder_motion(
         raise ParameterError(
             f"duration T = {format_value(duration, 's')} must be positive and finite."
         )
-    _check_held_stability(params)
+    check_held_stability(params)
     target = jnp.nan if alpha_end is None else jnp.asarray(alpha_end, dtype=float)
     sim = simulate_cylinder(params, psi, alpha_end=target, n_save=n_save, settings=settings)
     if not bool(sim.succeeded):
@@ -299,7 +302,7 @@ def optimize_cylinder_motion(
         raise ParameterError(
             f"intervals_per_period must be an integer >= 2, got {intervals_per_period!r}."
         )
-    _check_held_stability(params)
+    check_held_stability(params)
     boom = optimize_motion(
         params,
         manoeuvre,

@@ -48,7 +48,8 @@ class Problem:
     $\\sqrt{\\frac1T\\int (M^2 + \\delta^2\\dot M^2)dt}$. `frame_solver` `"duhamel"` (the end
     state by variation of constants) needs boom mode and `residual` as the only simulated
     term. Constraints (`jboom.MotionConstraints`) are boom-mode only: cylinder mode always
-    ends with the frame at rest in equilibrium.
+    ends with the frame at rest in equilibrium (its `constraints()`), and needs a base stiff
+    enough for a unique cylinder-held equilibrium, $c l_2^2 > S + m_2 g\\,\\mathrm{arm}$.
     """
 
     __slots__ = ("_given", "_values")
@@ -163,6 +164,9 @@ class Problem:
                     "the frame at rest in equilibrium, and has no bounds yet): drop it or use "
                     "--mode boom."
                 )
+        from .cylinder import check_held_stability
+
+        check_held_stability(self.parameters())
 
     # -- the library objects --------------------------------------------------------------
 
@@ -179,12 +183,13 @@ class Problem:
 
         return Manoeuvre(**self._si("manoeuvre", overrides))
 
-    def space(self, n_control: int | None = None):
+    def space(self, n_control: int | None = None, params=None, duration=None):
         """The `SplineSpace` of $\\alpha$ with `n_control` control points (default: this
         problem's; without one, in boom mode the first one the automatic choice tries,
         `AUTO_START` or the smallest the degree and ends allow, and in cylinder mode the
-        default resolution of `jboom._problems.cylinder.default_alpha_space`), with these
-        ends and monotone."""
+        default resolution of `jboom._problems.cylinder.default_alpha_space` for the frame of
+        `params` over `duration`: default this problem's; a batch sizes it for its stiffest
+        point and longest duration), with these ends and monotone."""
         from .._motion.trajectory import END_CONDITIONS, SplineSpace
 
         options = dict(degree=self.degree, ends=self.ends, monotone=self.monotone)
@@ -192,7 +197,9 @@ class Problem:
         if n_control is None and self.mode == "cylinder":
             from .cylinder import default_alpha_space
 
-            return default_alpha_space(self.parameters(), self.duration, **options)
+            params = self.parameters() if params is None else params
+            duration = self.duration if duration is None else duration
+            return default_alpha_space(params, duration, **options)
         if n_control is None:
             smallest = max(self.degree + 1, 2 * END_CONDITIONS[self.ends] + 1)
             n_control = max(AUTO_START, smallest)
@@ -231,9 +238,14 @@ class Problem:
         return not self.weights and self.rate_weight == 0
 
     def constraints(self):
-        """The `jboom.MotionConstraints` (bounds in SI units), or `None` if none is set."""
+        """The `jboom.MotionConstraints` (bounds in SI units), or `None` if none is set. In
+        cylinder mode, the frame's terminal condition: `MotionConstraints(zero_residual=True)`
+        with this `constraint_method` (`jboom.optimize_cylinder_motion` solves the problem in
+        that form)."""
         values = self._si("constraints", None)
         method = values.pop("constraint_method")
+        if self.mode == "cylinder":
+            values["zero_residual"] = True
         if not values["zero_residual"] and all(
             v is None for k, v in values.items() if k != "zero_residual"
         ):

@@ -493,7 +493,7 @@ OPTIONS: dict[str, Option] = {
             "ending with the frame at rest in equilibrium; the frame starts in equilibrium; "
             "docs/cylinder-mode.md)",
             choices=MODES,
-            sweep="no",
+            sweep="group",
         ),
         Option(
             "zero_residual",

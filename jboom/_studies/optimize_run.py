@@ -414,7 +414,12 @@ def _run_cylinder(config: Problem) -> OptimizeRun:
     params = config.parameters()
     criterion = config.criterion()
     result = optimize_cylinder_motion(
-        params, config.manoeuvre(), config.space(), criterion, n_save=config.n_save
+        params,
+        config.manoeuvre(),
+        config.space(),
+        criterion,
+        constraints=config.constraints(),
+        n_save=config.n_save,
     )
     boom = result.boom
     # the measures of the boom's motion (its frame from equilibrium: the cylinder-mode start)

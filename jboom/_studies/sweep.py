@@ -140,8 +140,13 @@ class SweepConfig:
     for a weight of the criterion, `weight_<term>` (`weight_residual`). Numeric options of the
     model, the manoeuvre and the criterion vary between the lanes of one compiled program;
     the options that change its shape or structure (`Option.sweep == "group"`: `n_control`,
-    `degree`, `ends`, `monotone`, `frame_start`, `zero_residual`, `constraint_method`) split
-    the grid into `groups`, one compiled program each. A term of the criterion is in every
+    `degree`, `ends`, `monotone`, `mode`, `frame_start`, `zero_residual`,
+    `constraint_method`) split the grid into `groups`, one compiled program each. A
+    cylinder-mode group (`mode = "cylinder"`) solves each point as
+    `jboom.optimize_cylinder_motion` does: the boom-mode problem with the frame's terminal
+    condition (`zero_residual`) and the frame starting in equilibrium, in the spline space of
+    $\\alpha$ that resolves the frame's period (`Problem.space`, sized for the group's
+    stiffest point and longest duration unless `n_control` is given). A term of the criterion is in every
     point's program when it is given (fixed or swept), also where its weight is 0; so is a
     bound (`max_speed`, `max_torque`, `max_rod_force`), whose values are per-lane data
     (`constraints`).
@@ -150,8 +155,10 @@ class SweepConfig:
     every group's problem (its error names the group), the grid's size (at most `MAX_POINTS`
     points) and its estimated memory (`memory_estimate`, at most the machine's), both unless
     `force`; a constraint method that cannot solve a group's criterion
-    (`jboom._problems.boom.check_constraint_method`); an option the batched solver cannot run
-    yet (`Option.sweep == "no"`: `mode`) is refused unless at its default. Bounds that no
+    (`jboom._problems.boom.check_constraint_method`); a cylinder-mode point whose base is too
+    soft for a unique cylinder-held equilibrium; an option the batched solver does not run
+    (`Option.sweep == "no"`: `rtol`, `curve_rtol`, `max_n_control`) is refused unless at its
+    default. Bounds that no
     motion of a point meets are not refused: that point ends `infeasible`."""
 
     axes: tuple[Axis, ...]
@@ -203,12 +210,15 @@ class SweepConfig:
             if option.sweep == "no" and value != option.default_for(self.problem.mode, "sweep"):
                 raise ParameterError(
                     f"{option.name} = {value!r} cannot run in a sweep yet: the batched solver "
-                    "(jboom.solve_batch) solves boom-mode problems. Leave "
-                    f"{option.name} out, or run jboom optimize for this case."
+                    "(jboom.solve_batch) solves each point with its group's fixed number of "
+                    "control points (n_control), without jboom optimize's error-controlled "
+                    f"choice. Leave {option.name} out, or run jboom optimize for this case."
                 )
         from .._problems.boom import check_constraint_method
 
         self.batch()  # every point's parameters are checked here
+        for group in groups:
+            self._check_cylinder_points(group)
         for group in groups:
             try:
                 criterion = self.criterion(group)
@@ -371,15 +381,34 @@ class SweepConfig:
         size = len(next(iter(swept.values())))
         return broadcast_batch(params, size), broadcast_batch(manoeuvre, size)
 
-    def _raise_at_first_bad_point(self):
+    def _raise_at_first_bad_point(self, group: Group | None = None):
+        """Raise the `ParameterError` of the first point (of `group`: with its problem; default
+        every point, with the first group's) whose model or manoeuvre the problem refuses."""
         names = [o.name for o in options_for() if o.section in ("model", "manoeuvre")]
-        swept = {k: v for k, v in product_points(self.axes).items() if k in names}
-        for i in range(self.n_points):
+        problem = self.problem if group is None else group.problem
+        index = np.arange(self.n_points) if group is None else group.index
+        swept = {k: v for k, v in self.lane_values(index).items() if k in names}
+        where = "" if group is None else self._in_group(group)
+        for i in range(index.size):
             point = {name: float(values[i]) for name, values in swept.items()}
             try:
-                self.problem.replace(**point)
+                problem.replace(**point)
             except ParameterError as error:
-                raise ParameterError(f"at grid point {point}: {error}") from None
+                raise ParameterError(f"{where}at grid point {point}: {error}") from None
+
+    def _check_cylinder_points(self, group: Group) -> None:
+        """In a cylinder-mode group, refuse the first point whose base is too soft for a unique
+        cylinder-held equilibrium (`jboom._problems.cylinder.check_held_stability`)."""
+        if group.problem.mode != "cylinder":
+            return
+        from .._problems.cylinder import check_held_stability
+
+        params, _ = self.batch(group.index)
+        try:
+            check_held_stability(params)
+        except ParameterError:
+            self._raise_at_first_bad_point(group)
+            raise
 
     def minimize_settings(self, group: Group | None = None):
         return (group or self.groups[0]).problem.minimize_settings()
@@ -456,7 +485,15 @@ class SweepConfig:
         )
 
     def space(self, group: Group | None = None):
-        return (group or self.groups[0]).problem.space()
+        """The `SplineSpace` of the points of `group` (default: the first): the group's
+        (`Problem.space`); in cylinder mode without `n_control`, the resolution of the frame's
+        period for the group's stiffest point and longest duration (one program for the
+        group; a point then equals `jboom optimize --mode cylinder` with that `n_control`)."""
+        group = group or self.groups[0]
+        if group.problem.mode != "cylinder" or group.problem.n_control is not None:
+            return group.problem.space()
+        params, manoeuvre = self.batch(group.index)
+        return group.problem.space(params=params, duration=np.asarray(manoeuvre.duration))
 
     def constraints(self, group: Group | None = None):
         """The `jboom.MotionConstraints` of the points of `group` (default: the first), or
@@ -478,16 +515,17 @@ class SweepConfig:
             for name in _BOUNDS
             if name in lanes
         }
-        space = group.problem.space()
+        space = self.space(group)
         simulation = constraint_simulation(params, np.asarray(manoeuvre.duration), space)
         return dataclasses.replace(constraints, simulation=simulation, **bounds)
 
     @property
     def constrained(self) -> dict:
-        """What the sweep constrains: `{"zero_residual": in any group, "max_speed": set, ...}`
-        (the bounds are set in every group or in none)."""
+        """What the sweep constrains: `{"zero_residual": in any group (cylinder mode's
+        terminal condition included), "max_speed": set, ...}` (the bounds are set in every
+        group or in none)."""
         problems = [group.problem for group in self.groups]
-        out = {"zero_residual": any(p.zero_residual for p in problems)}
+        out = {"zero_residual": any(p.zero_residual or p.mode == "cylinder" for p in problems)}
         out.update({name: getattr(self.problem, name) is not None for name in _BOUNDS})
         return out
 
@@ -510,7 +548,7 @@ class SweepConfig:
         for group in self.groups:
             params, manoeuvre = self.batch(group.index)
             steps = _equal_steps(params, manoeuvre.duration, self.runner)
-            n = group.problem.space().n_control
+            n = self.space(group).n_control
             widest = max(widest, n)
             simulated = 0
             if not group.problem.trivial_criterion or self.criterion_swept:
@@ -543,7 +581,7 @@ def _is_axis(option, value) -> bool:
         return True
     if not isinstance(value, str):
         return False
-    if option.choices:
+    if option.choices or option.kind is bool:
         return "," in value
     return option.kind in (int, float)
 

@@ -17,7 +17,12 @@ from .._problems.schema import OPTIONS, Option, load_config_file, merge_values, 
 AXIS_HELP = "A value, or an axis START:STOP:N[:log] or A,B,..."
 #: How `jboom sweep` reads an option that splits the grid into groups.
 GROUP_HELP = "A value, or a list A,B,... (or a range, for integers): one compiled group each."
-GROUP_HELP_BOOL = "One value for the sweep (a config file may list [false, true])."
+GROUP_HELP_BOOL = (
+    "Alone it is true; a list false,true gives one compiled group each (a config file: "
+    "[false, true])."
+)
+#: The prefix of the `jboom sweep` flag that sets a boolean group option false (`--no-monotone`).
+NO = "no_"
 
 
 def quick_compile_flags() -> list[str]:
@@ -191,8 +196,29 @@ def _help(option: Option, command: str) -> str:
     return f"{text}  [default: {default}]" if default else text
 
 
+def _sweep_boolean(option: Option, help_text: str):
+    """`jboom sweep`'s options of a boolean group option: `--NAME` (true), `--NAME false,true`
+    (a list: one group each) and `--no-NAME` (false), read by `command_values`."""
+    flag = option.flag[2:]
+    given = click.option(
+        option.flag,
+        option.name,
+        is_flag=False,
+        flag_value="true",
+        default=None,
+        metavar="[LIST]",
+        help=help_text,
+    )
+    negated = click.option(
+        f"--no-{flag}", NO + option.name, is_flag=True, default=None, help=f"{option.name} false."
+    )
+    return lambda function: given(negated(function))
+
+
 def _click_option(option: Option, command: str):
     help_text = _help(option, command)
+    if option.kind is bool and command == "sweep" and option.sweep == "group":
+        return _sweep_boolean(option, help_text)
     if option.kind is bool:
         flag = option.flag[2:]
         return click.option(f"--{flag}/--no-{flag}", option.name, default=None, help=help_text)
@@ -247,6 +273,19 @@ def _number_or_text(text: str, option: Option):
     return int(number) if option.kind is int and number.is_integer() else number
 
 
+def _boolean_or_list(text: str, option: Option):
+    """`true`/`false` (any case) as a boolean; a list (`false,true`) stays text (an axis)."""
+    if "," in text:
+        return text
+    words = {"true": True, "false": False}
+    if text.strip().lower() not in words:
+        raise click.BadParameter(
+            f"expected true, false or a list false,true, got {text!r}.",
+            param_hint=f"'{option.flag}'",
+        )
+    return words[text.strip().lower()]
+
+
 def command_values(config_file: Path | None, options: dict, command: str) -> dict:
     """The values of a command: the `--config` file's keys, overridden by the options given
     on the command line key by key (`weights` term by term: `merge_values`)."""
@@ -254,8 +293,19 @@ def command_values(config_file: Path | None, options: dict, command: str) -> dic
     for name, value in options.items():
         if value is None or (name == "weights" and not value):
             continue  # not given
+        if name.startswith(NO) and name not in OPTIONS:  # --no-NAME of jboom sweep
+            name = name[len(NO) :]
+            if options.get(name) is not None:
+                flag = OPTIONS[name].flag
+                raise click.UsageError(
+                    f"option {flag} and --no-{flag[2:]} are both given; give one of them."
+                )
+            given[name] = False
+            continue
         option = OPTIONS[name]
-        if command == "sweep" and isinstance(value, str) and option.sweep in ("axis", "group"):
+        if command == "sweep" and isinstance(value, str) and option.kind is bool:
+            value = _boolean_or_list(value, option)
+        elif command == "sweep" and isinstance(value, str) and option.sweep in ("axis", "group"):
             value = _number_or_text(value, option)
         given[name] = value
     values = load_config_file(config_file) if config_file else {}

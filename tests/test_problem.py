@@ -138,7 +138,7 @@ def test_a_wrong_value_names_the_key_the_range_and_the_unit(tmp_path, command, v
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--mode", "cylinder"], "mode = 'cylinder' cannot run in a sweep yet"),
+        (["--rtol", "1e-6"], "rtol = 1e-06 cannot run in a sweep yet"),
         (["--gtol", "1e-8,1e-9"], "Invalid value for '--gtol'"),  # one number
         (["--max-iterations", "50,100"], "Invalid value for '--max-iterations'"),
     ],

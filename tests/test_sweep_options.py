@@ -143,7 +143,10 @@ def test_the_hash_covers_every_axis_and_not_force():
             ["--stiffness", "1e5,2e5", "--n-save", str(10**9)],
             "the sweep needs an estimated",
         ),
-        (["--stiffness", "1e5,2e5", "--mode", "cylinder"], "cannot run in a sweep yet"),
+        (
+            ["--stiffness", "1e5,2e5", "--mode", "boom,cylinder", "--frame-start", "zero"],
+            "in the group {'mode': 'cylinder'}: cylinder mode starts the frame at rest",
+        ),
         (
             ["--stiffness", "1e5,2e5", "--zero-residual", "--constraint-method", "sqp"]
             + ["--weight", "residual=1"],

@@ -35,6 +35,13 @@ the batch's stiffest point) and the solver's settings are shared. The lane repor
 remaining violations and whether they are within tolerance (`PointResult.feasible`); nothing
 is raised for a lane that cannot meet them.
 
+**Cylinder mode** (`jboom.optimize_cylinder_motion`'s problem) is this batch with
+`constraints=MotionConstraints(zero_residual=True)` (the frame's terminal condition) and
+`FrameSettings(frame_start="equilibrium")`: each lane solves the cylinder-mode problem in
+$\\alpha$, its command being $\\psi = \\alpha - \\varphi$ (`PointResult.psi_min`, `psi_max`
+are its range), and reports its terminal violation; the sweep runner builds it for a group of
+`mode = "cylinder"` (`jboom.Problem.constraints`).
+
 A frame-dependent criterion (e.g. `WeightedCriterion` with a `residual` term) simulates the
 frame inside the loss with its own `SimulationSettings`; its `fixed_steps` is static, so one
 compiled batch shares one step count in the loss (the sweep runner sizes it for the stiffest

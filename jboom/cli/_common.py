@@ -153,25 +153,36 @@ class Command(click.Command):
     silently); repeatable options (`--weight`) check their own repeats."""
 
     def parse_args(self, ctx, args):
+        options = [p for p in self.params if isinstance(p, click.Option) and not p.multiple]
+        flags = {}  # an option's name (--no-NAME of jboom sweep: NAME's) -> its flags
+        for param in options:
+            flags.setdefault(_option_name(param.name), []).extend(
+                (*param.opts, *param.secondary_opts)
+            )
         seen = {}
         for i, arg in enumerate(args):
             if arg == "--":
                 break
             flag = arg.split("=", 1)[0]
-            for param in self.params:
-                if not isinstance(param, click.Option) or param.multiple:
-                    continue
+            for param in options:
                 if flag in (*param.opts, *param.secondary_opts):
                     takes_value = not param.is_flag and "=" not in arg and i + 1 < len(args)
+                    takes_value = takes_value and not args[i + 1].startswith("--")
                     given = f"{arg} {args[i + 1]}" if takes_value else arg
-                    if param.name in seen:
+                    name = _option_name(param.name)
+                    if name in seen:
                         raise click.UsageError(
-                            f"option {'/'.join((*param.opts, *param.secondary_opts))} is given "
-                            f"twice ({seen[param.name]}, then {given}); give it once.",
+                            f"option {'/'.join(flags[name])} is given twice ({seen[name]}, "
+                            f"then {given}); give it once.",
                             ctx,
                         )
-                    seen[param.name] = given
+                    seen[name] = given
         return super().parse_args(ctx, args)
+
+
+def _option_name(name: str) -> str:
+    """The schema option of a click parameter's name: `NAME` for `jboom sweep`'s `no_NAME`."""
+    return name[len(NO) :] if name.startswith(NO) and name not in OPTIONS else name
 
 
 def fail(error: Exception) -> None:
@@ -293,14 +304,8 @@ def command_values(config_file: Path | None, options: dict, command: str) -> dic
     for name, value in options.items():
         if value is None or (name == "weights" and not value):
             continue  # not given
-        if name.startswith(NO) and name not in OPTIONS:  # --no-NAME of jboom sweep
-            name = name[len(NO) :]
-            if options.get(name) is not None:
-                flag = OPTIONS[name].flag
-                raise click.UsageError(
-                    f"option {flag} and --no-{flag[2:]} are both given; give one of them."
-                )
-            given[name] = False
+        if _option_name(name) != name:  # --no-NAME of jboom sweep (the parser refuses both)
+            given[_option_name(name)] = False
             continue
         option = OPTIONS[name]
         if command == "sweep" and isinstance(value, str) and option.kind is bool:

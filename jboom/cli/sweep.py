@@ -70,9 +70,10 @@ def sweep(config_file, out, overwrite, as_json, no_progress, strict, **options):
     Example: jboom sweep --stiffness 1e5:1e7:64:log --duration 1,3 --out results/stiffness
 
     Numeric options (the model, the manoeuvre, --rate-weight, each --weight TERM=) vary
-    between the lanes of one compiled program; --n-control, --degree, --ends and
-    --frame-start take lists too (e.g. --ends rest,smooth), each combination of their values
-    a group with its own compiled program. A grid of more than 1e6 points or beyond the
+    between the lanes of one compiled program; --n-control, --degree, --ends, --mode,
+    --frame-start, --constraint-method, --monotone and --zero-residual take lists too (e.g.
+    --ends rest,smooth, --mode boom,cylinder, --monotone false,true), each combination of
+    their values a group with its own compiled program. A grid of more than 1e6 points or beyond the
     machine's memory is refused unless --force.
 
     \b

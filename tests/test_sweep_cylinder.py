@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from test_sweep_options import _assert_equals_single
 
 import jboom
 from jboom._io.dataset import build_dataset, load_sweep
@@ -243,14 +244,7 @@ def test_a_mixed_sweep_equals_jboom_optimize_in_both_modes(tmp_path):
     runs = [("cylinder", c) for c in STIFFNESSES] + [("boom", STIFFNESSES[1])]
     for mode, stiffness in runs:
         run = jboom.optimize(jboom.Problem(mode=mode, stiffness=stiffness, n_control=N_CONTROL))
-        point = ds.sel(mode=mode, stiffness=stiffness)
-        assert float(point["criterion"]) == pytest.approx(run.summary["criterion"], rel=1e-9)
-        np.testing.assert_allclose(
-            point["control_points"].values,
-            np.rad2deg(np.asarray(run.result.motion.coefficients)),
-            rtol=0,
-            atol=1e-7,
-        )
+        _assert_equals_single(ds, {"mode": mode, "stiffness": stiffness}, run)
     cylinder = ds.sel(mode="cylinder")
     # the frame's terminal condition, within the solver's tolerance (1e-9 static deflections)
     assert np.all(cylinder["constraint_violation"].values <= 1e-9)

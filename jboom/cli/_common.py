@@ -17,7 +17,12 @@ from .._problems.schema import OPTIONS, Option, load_config_file, merge_values, 
 AXIS_HELP = "A value, or an axis START:STOP:N[:log] or A,B,..."
 #: How `jboom sweep` reads an option that splits the grid into groups.
 GROUP_HELP = "A value, or a list A,B,... (or a range, for integers): one compiled group each."
-GROUP_HELP_BOOL = "One value for the sweep (a config file may list [false, true])."
+GROUP_HELP_BOOL = (
+    "Alone it is true; a list false,true gives one compiled group each (a config file: "
+    "[false, true])."
+)
+#: The prefix of the `jboom sweep` flag that sets a boolean group option false (`--no-monotone`).
+NO = "no_"
 
 
 def quick_compile_flags() -> list[str]:
@@ -148,25 +153,36 @@ class Command(click.Command):
     silently); repeatable options (`--weight`) check their own repeats."""
 
     def parse_args(self, ctx, args):
+        options = [p for p in self.params if isinstance(p, click.Option) and not p.multiple]
+        flags = {}  # an option's name (--no-NAME of jboom sweep: NAME's) -> its flags
+        for param in options:
+            flags.setdefault(_option_name(param.name), []).extend(
+                (*param.opts, *param.secondary_opts)
+            )
         seen = {}
         for i, arg in enumerate(args):
             if arg == "--":
                 break
             flag = arg.split("=", 1)[0]
-            for param in self.params:
-                if not isinstance(param, click.Option) or param.multiple:
-                    continue
+            for param in options:
                 if flag in (*param.opts, *param.secondary_opts):
                     takes_value = not param.is_flag and "=" not in arg and i + 1 < len(args)
+                    takes_value = takes_value and not args[i + 1].startswith("--")
                     given = f"{arg} {args[i + 1]}" if takes_value else arg
-                    if param.name in seen:
+                    name = _option_name(param.name)
+                    if name in seen:
                         raise click.UsageError(
-                            f"option {'/'.join((*param.opts, *param.secondary_opts))} is given "
-                            f"twice ({seen[param.name]}, then {given}); give it once.",
+                            f"option {'/'.join(flags[name])} is given twice ({seen[name]}, "
+                            f"then {given}); give it once.",
                             ctx,
                         )
-                    seen[param.name] = given
+                    seen[name] = given
         return super().parse_args(ctx, args)
+
+
+def _option_name(name: str) -> str:
+    """The schema option of a click parameter's name: `NAME` for `jboom sweep`'s `no_NAME`."""
+    return name[len(NO) :] if name.startswith(NO) and name not in OPTIONS else name
 
 
 def fail(error: Exception) -> None:
@@ -191,8 +207,29 @@ def _help(option: Option, command: str) -> str:
     return f"{text}  [default: {default}]" if default else text
 
 
+def _sweep_boolean(option: Option, help_text: str):
+    """`jboom sweep`'s options of a boolean group option: `--NAME` (true), `--NAME false,true`
+    (a list: one group each) and `--no-NAME` (false), read by `command_values`."""
+    flag = option.flag[2:]
+    given = click.option(
+        option.flag,
+        option.name,
+        is_flag=False,
+        flag_value="true",
+        default=None,
+        metavar="[LIST]",
+        help=help_text,
+    )
+    negated = click.option(
+        f"--no-{flag}", NO + option.name, is_flag=True, default=None, help=f"{option.name} false."
+    )
+    return lambda function: given(negated(function))
+
+
 def _click_option(option: Option, command: str):
     help_text = _help(option, command)
+    if option.kind is bool and command == "sweep" and option.sweep == "group":
+        return _sweep_boolean(option, help_text)
     if option.kind is bool:
         flag = option.flag[2:]
         return click.option(f"--{flag}/--no-{flag}", option.name, default=None, help=help_text)
@@ -247,6 +284,19 @@ def _number_or_text(text: str, option: Option):
     return int(number) if option.kind is int and number.is_integer() else number
 
 
+def _boolean_or_list(text: str, option: Option):
+    """`true`/`false` (any case) as a boolean; a list (`false,true`) stays text (an axis)."""
+    if "," in text:
+        return text
+    words = {"true": True, "false": False}
+    if text.strip().lower() not in words:
+        raise click.BadParameter(
+            f"expected true, false or a list false,true, got {text!r}.",
+            param_hint=f"'{option.flag}'",
+        )
+    return words[text.strip().lower()]
+
+
 def command_values(config_file: Path | None, options: dict, command: str) -> dict:
     """The values of a command: the `--config` file's keys, overridden by the options given
     on the command line key by key (`weights` term by term: `merge_values`)."""
@@ -254,8 +304,13 @@ def command_values(config_file: Path | None, options: dict, command: str) -> dic
     for name, value in options.items():
         if value is None or (name == "weights" and not value):
             continue  # not given
+        if _option_name(name) != name:  # --no-NAME of jboom sweep (the parser refuses both)
+            given[_option_name(name)] = False
+            continue
         option = OPTIONS[name]
-        if command == "sweep" and isinstance(value, str) and option.sweep in ("axis", "group"):
+        if command == "sweep" and isinstance(value, str) and option.kind is bool:
+            value = _boolean_or_list(value, option)
+        elif command == "sweep" and isinstance(value, str) and option.sweep in ("axis", "group"):
             value = _number_or_text(value, option)
         given[name] = value
     values = load_config_file(config_file) if config_file else {}

@@ -51,6 +51,7 @@ _EXPORTS = {
     "rod_force": "_model.dynamics",
     "static_frame_angle": "_model.dynamics",
     "torque_rate": "_model.dynamics",
+    "DerivativeError": "_errors",
     "GeometryError": "_errors",
     "JboomError": "_errors",
     "OptimizationError": "_errors",
@@ -139,6 +140,7 @@ if TYPE_CHECKING:
     from ._criteria.criteria import criterion_terms as criterion_terms
     from ._criteria.criteria import mean_square_torque as mean_square_torque
     from ._criteria.criteria import mean_square_torque_rate as mean_square_torque_rate
+    from ._errors import DerivativeError as DerivativeError
     from ._errors import GeometryError as GeometryError
     from ._errors import JboomError as JboomError
     from ._errors import OptimizationError as OptimizationError

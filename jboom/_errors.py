@@ -1,6 +1,7 @@
 """Exceptions raised by jboom. Each message names the offending value and how to fix it."""
 
 __all__ = [
+    "DerivativeError",
     "GeometryError",
     "JboomError",
     "OutputFolderError",
@@ -29,6 +30,12 @@ class SimulationError(JboomError, RuntimeError):
 
 class OptimizationError(JboomError, RuntimeError):
     """The optimizer diverged (non-finite criterion) or failed to produce a usable motion."""
+
+
+class DerivativeError(JboomError, NotImplementedError):
+    """A derivative was asked of a result that jboom cannot differentiate (e.g. a constrained
+    optimum with respect to the parameters): raised when the derivative is traced, rather than
+    returning zero."""
 
 
 class OutputFolderError(JboomError, OSError):

@@ -39,7 +39,7 @@ from .._criteria.constraints import (
     residual_constraint,
 )
 from .._criteria.criteria import RMSTorque
-from .._errors import OptimizationError, ParameterError
+from .._errors import DerivativeError, OptimizationError, ParameterError
 from .._model.parameters import BoomParameters
 from .._motion.trajectory import BoomMotion, Manoeuvre, SplineSpace
 from .._optim.augmented_lagrangian import augmented_lagrangian
@@ -242,6 +242,24 @@ def _implicit_optimum(gradient):
     return optimum
 
 
+@jax.custom_jvp
+def _not_differentiable(params, manoeuvre):
+    """The identity on (`params`, `manoeuvre`) of a constrained optimum, whose derivative
+    raises `DerivativeError` where one is traced: the solver stops their gradients, so a
+    derivative through it would otherwise be zero."""
+    return params, manoeuvre
+
+
+@_not_differentiable.defjvp
+def _not_differentiable_jvp(primals, tangents):
+    raise DerivativeError(
+        "the optimum of a constrained motion problem (jboom.MotionConstraints) has no "
+        "derivative with respect to the parameters or the manoeuvre in jboom (its active set "
+        "is not differentiated). Differentiate an unconstrained problem, or take finite "
+        "differences of re-solved optima."
+    )
+
+
 def _preconditioner_loss(criterion):
     if getattr(criterion, "needs_simulation", False):
         return criterion.preconditioner_loss
@@ -267,9 +285,12 @@ def solve_constrained_motion(
     scaled constraints. The frame simulation of the zero-residual constraint uses
     `constraints.simulation` (adaptive `SimulationSettings()` if `None`).
 
-    The optimal motion carries no implicit derivative (differentiate the reported value by
-    the envelope theorem instead: $\\partial_\\theta(f + \\lambda^\\top c)$ at the optimum).
+    The optimal motion carries no implicit derivative with respect to `params` and
+    `manoeuvre`: asking for one (`jax.jvp`, `jax.grad`, ...) raises `jboom.DerivativeError`
+    when it is traced, never a zero derivative (differentiate the reported value by the
+    envelope theorem instead: $\\partial_\\theta(f + \\lambda^\\top c)$ at the optimum).
     """
+    params, manoeuvre = _not_differentiable(params, manoeuvre)
     simulation = constraints.simulation or SimulationSettings()
     if constraints.resolved_method(criterion) == "sqp":
         return _solve_sqp(

@@ -122,7 +122,9 @@ class MountingDesign:
       `rms_rod_force`, `peak_stroke_speed` and `peak_power` (tuples, with `stiffness`).
     - `params`: the `BoomParameters` with the designed mounts, `given` those passed in;
       `motion`: the motion; `simulation`: its frame (`jboom.simulate`, the grid of
-      `jboom.save_points_for`); `arrays()`: what `jboom design` writes.
+      `jboom.save_points_for`), from `frame_start`; `problem`: the `jboom.Problem` whose
+      optimum the motion is (`None` for a motion given); `arrays()`: what `jboom design`
+      writes.
     """
 
     a1: float
@@ -148,6 +150,8 @@ class MountingDesign:
     simulation: object = dataclasses.field(repr=False)
     robust: str | None = None
     per_stiffness: dict = dataclasses.field(default_factory=dict)
+    frame_start: str = "zero"
+    problem: object = dataclasses.field(default=None, repr=False)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The motion and the cylinder over it (the saved grid of `simulation`): `t`,
@@ -469,9 +473,15 @@ def _problem_motion(problem, params):
     return result.motion
 
 
+def simulation_settings(params, duration) -> SimulationSettings:
+    """The settings of a design's simulations: adaptive Dopri8 (diffrax), with room for 40
+    steps per period of the frame."""
+    max_steps = max(SimulationSettings().max_steps, fixed_steps_for(params, duration, 40))
+    return SimulationSettings(solver="dopri8-diffrax", max_steps=max_steps)
+
+
 def _simulated(params, motion, frame_start: str, n_save: int):
-    max_steps = max(SimulationSettings().max_steps, fixed_steps_for(params, motion.duration, 40))
-    settings = SimulationSettings(solver="dopri8-diffrax", max_steps=max_steps)
+    settings = simulation_settings(params, motion.duration)
     sim = simulate(params, motion, frame_start=frame_start, n_save=n_save, settings=settings)
     check_simulation(sim, settings)
     return sim
@@ -572,7 +582,8 @@ def design_mounting(
     problem = Problem() if problem is None else problem
     params = problem.parameters() if params is None else params
     frame_start = problem.frame_start if frame_start is None else frame_start
-    motion = _problem_motion(problem, params) if motion is None else motion
+    optimal = motion is None
+    motion = _problem_motion(problem, params) if optimal else motion
 
     if stiffness_range is not None:
         if stiffness is not None:
@@ -693,6 +704,8 @@ def design_mounting(
         simulation=sim,
         robust=robust if samples_of else None,
         per_stiffness=per_stiffness,
+        frame_start=frame_start,
+        problem=problem if optimal else None,
     )
 
 

@@ -168,9 +168,10 @@ def integrate_frame(
     ts,
     settings: SimulationSettings = SimulationSettings(),
     tolerance_scale=None,
+    forward: bool = False,
 ):
     """Integrate (2b) driven by the torque `torque_fn(t)` from `y0 = (phi, phi_dot)`
-    (`tolerance_scale`: see `integrate`).
+    (`tolerance_scale`, `forward`: see `integrate`).
 
     Returns diffrax's `Solution` (with `throw=False`: check `sol.result`).
     """
@@ -183,6 +184,7 @@ def integrate_frame(
         args=params,
         ts=ts,
         tolerance_scale=tolerance_scale,
+        forward=forward,
     )
 
 
@@ -221,15 +223,18 @@ def simulate(
     hold: float = 0.0,
     n_hold: int = 501,
     tolerance_scale=None,
+    forward: bool = False,
 ) -> Simulation:
     """Simulate both equations in boom-angle mode on `n_save` equally spaced times in [0, T].
 
     With `hold` $H > 0$ (s) the simulation continues on $(T, T + H]$ (`n_hold` more equally
     spaced times) with the boom held at $\\alpha_T$ by the static torque $S\\cos\\alpha_T$.
     `tolerance_scale` (an array, `None`: 1) multiplies the adaptive controller's tolerances:
-    a tighter twin of a simulation on the same grid estimates its error.
+    a tighter twin of a simulation on the same grid estimates its error. `forward`: diffrax's
+    `ForwardMode` adjoint, for forward-mode derivatives (`jax.jvp`, `jax.jacfwd`; e.g. with
+    respect to the parameters) instead of reverse mode.
 
-    Jitted (`frame_start`, `n_save`, `settings`, `hold` and `n_hold` are static);
+    Jitted (`frame_start`, `n_save`, `settings`, `hold`, `n_hold` and `forward` are static);
     `vmap`/`grad`-friendly. It does not raise on solver failure (so that it can run under
     `vmap`); call `check_simulation` on the result outside of `jit` for a clear error.
     """
@@ -237,8 +242,9 @@ def simulate(
     ts = jnp.linspace(0.0, 1.0, n_save) * duration
     phi_start = frame_initial_angle(params, motion(0.0), frame_start)
     y0 = (phi_start, jnp.zeros_like(phi_start))
+    torque_fn = boom_torque_along(params, motion)
     sol = integrate_frame(
-        params, boom_torque_along(params, motion), y0, 0.0, duration, ts, settings, tolerance_scale
+        params, torque_fn, y0, 0.0, duration, ts, settings, tolerance_scale, forward
     )
     phi, phi_dot = sol.ys
     alpha = motion(ts, 0)
@@ -258,6 +264,7 @@ def simulate(
             t_hold,
             settings,
             tolerance_scale,
+            forward,
         )
         ts = jnp.concatenate([ts, t_hold])
         phi = jnp.concatenate([phi, sol_hold.ys[0]])

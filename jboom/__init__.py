@@ -77,6 +77,8 @@ _EXPORTS = {
     "MountingConstraint": "_problems.mounting",
     "MountingDesign": "_problems.mounting",
     "design_mounting": "_problems.mounting",
+    "DesignSensitivities": "_problems.design_sensitivity",
+    "design_sensitivities": "_problems.design_sensitivity",
     "OptimizationResult": "_problems.boom",
     "optimize_motion": "_problems.boom",
     "solve_motion": "_problems.boom",
@@ -187,6 +189,8 @@ if TYPE_CHECKING:
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion
     from ._problems.cylinder import fit_command as fit_command
     from ._problems.cylinder import optimize_cylinder_motion as optimize_cylinder_motion
+    from ._problems.design_sensitivity import DesignSensitivities as DesignSensitivities
+    from ._problems.design_sensitivity import design_sensitivities as design_sensitivities
     from ._problems.mounting import MountingConstraint as MountingConstraint
     from ._problems.mounting import MountingDesign as MountingDesign
     from ._problems.mounting import design_mounting as design_mounting

@@ -108,3 +108,31 @@ def mounting_figure(arrays: dict[str, np.ndarray], title: str = ""):
         fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def sensitivity_figure(summary: dict, title: str = ""):
+    """The elasticities $\\frac{\\theta}{y}\\frac{dy}{d\\theta}$ of the optimal objective and of
+    the optimal mounts $a_1^*$, $a_2^*$ (grouped bars, one group per parameter), from
+    `DesignSensitivities.summary()`: the relative change of each per relative change of the
+    parameter."""
+    plt = pyplot()
+    parameters = summary["parameters"]
+    names = list(parameters)
+    elasticity = summary["elasticity"]
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    x = np.arange(len(names))
+    width = 0.26
+    for k, (key, label) in enumerate(
+        (("objective", "optimal objective f*"), ("a1", "a1*"), ("a2", "a2*"))
+    ):
+        values = [elasticity[key][n] for n in names]
+        ax.bar(x + (k - 1) * width, values, width, label=label)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(x, [f"{parameters[n]['symbol']}\n({n})" for n in names])
+    ax.set_ylabel("elasticity (θ/y) dy/dθ")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig

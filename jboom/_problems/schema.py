@@ -682,6 +682,16 @@ OPTIONS: dict[str, Option] = {
             commands=("design",),
         ),
         Option(
+            "sensitivities",
+            bool,
+            False,
+            "design",
+            "Also the derivatives of the optimal objective and mounts with respect to c, m, "
+            "m1, l1, l2 (implicit differentiation at the optimum), with a bar chart of their "
+            "elasticities",
+            commands=("design",),
+        ),
+        Option(
             "chunk_size",
             int,
             64,

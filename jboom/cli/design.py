@@ -4,8 +4,10 @@ The motion is the optimum of the problem that the options of `jboom optimize` de
 paper's case by default); `jboom.design_mounting` then minimises the objective over the mounts
 under the limits. The output folder holds the arrays, the configuration, provenance, the JSON
 summary and a figure (the cylinder at the design beside the given mounting), written all at
-once or not at all; bad input gives a message naming the value, a non-zero exit status, and
-nothing written.
+once or not at all. With `--sensitivities` the summary has a `sensitivities` block (the
+derivatives of the optimum with respect to the model parameters, `jboom.design_sensitivities`)
+and the folder a bar chart of their elasticities. Bad input gives a message naming the value, a
+non-zero exit status, and nothing written.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ UNITS = {
     "smoothing_bound": "objective's unit (smooth maximum minus the samples' maximum, at most)",
     "constraints": "value, limit, margin in SI units (m, m/s; bounds in m); multiplier: "
     "d(optimal objective)/d(limit)",
+    "sensitivities": "d_objective, d_a1, d_a2: d(optimum)/d(parameter), per parameter unit "
+    "(its own units block); elasticity: (theta/y) dy/dtheta",
 }
 
 
@@ -57,6 +61,7 @@ def design(config_file, out, overwrite, as_json, no_plots, **options):
         from .._io.provenance import provenance
         from .._problems.mounting import design_mounting
 
+        with_sensitivities = settings.pop("sensitivities")
         result = design_mounting(problem, **settings)
         if not result.converged:
             raise OptimizationError(
@@ -64,8 +69,14 @@ def design(config_file, out, overwrite, as_json, no_plots, **options):
                 "iterations); relax the limits or widen the bounds."
             )
         summary = dict(result.summary(), units=UNITS)
+        if with_sensitivities:
+            from .._problems.design_sensitivity import design_sensitivities
+
+            summary["sensitivities"] = design_sensitivities(result).summary()
         arrays = result.arrays()
         config = {**problem.to_dict(), **{k: v for k, v in settings.items() if v is not None}}
+        if with_sensitivities:
+            config["sensitivities"] = True
         files = {
             "summary.json": json_bytes(summary),
             "config.json": json_bytes(config),
@@ -80,6 +91,13 @@ def design(config_file, out, overwrite, as_json, no_plots, **options):
                 f"{problem.alpha_end:g}° in {problem.duration:g} s"
             )
             files["mounting.png"] = figure_png(mounting_figure(arrays, title))
+            if with_sensitivities:
+                from .._io.plotting import sensitivity_figure
+
+                chart = sensitivity_figure(
+                    summary["sensitivities"], f"sensitivities of the {title}"
+                )
+                files["sensitivities.png"] = figure_png(chart)
         files[MANIFEST] = manifest_bytes("design", files)
         check_output_folder(out, "design", overwrite)  # still so (nothing else wrote there)
         write_directory(out, files)

@@ -27,8 +27,7 @@ import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._io.plotting import sensitivity_figure  # noqa: E402
-from jboom.io import figure_png, provenance, write_experiment  # noqa: E402
+from jboom.io import figure_png, provenance, sensitivity_figure, write_experiment  # noqa: E402
 
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 N_CONTROL = 8 if SMOKE else 20

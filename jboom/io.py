@@ -10,7 +10,8 @@ to put their outputs on disk.
 - `provenance`: a JSON-ready record of how a result was made (command, versions, git revision,
   JAX backend);
 - `pyplot`: matplotlib's `pyplot` on the non-interactive Agg backend; `figure_png`: a figure as
-  PNG bytes.
+  PNG bytes; `sensitivity_figure`: the bar chart of a design's elasticities (from
+  `jboom.DesignSensitivities.summary()`).
 
 Importing this module imports neither JAX nor matplotlib (`provenance` and `pyplot` import them
 when called).
@@ -25,7 +26,7 @@ from ._io.files import (
     write_directory,
     write_experiment,
 )
-from ._io.plotting import figure_png, pyplot
+from ._io.plotting import figure_png, pyplot, sensitivity_figure
 from ._io.provenance import provenance
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "provenance",
     "pyplot",
     "replace_marked_section",
+    "sensitivity_figure",
     "write_atomic",
     "write_benchmark",
     "write_directory",

@@ -32,6 +32,7 @@ def design_run(tmp_path_factory):
     config.write_text("objective = 'rms'\nmax_length = 1.2\na1_bounds = [0.3, 1.5]\n")
     out = folder / "out"
     args = ["design", "--config", str(config), "--n-control", "8", "--json", "--out", str(out)]
+    args.append("--sensitivities")
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     return json.loads(result.stdout), out
@@ -66,6 +67,29 @@ def test_the_summary_and_the_folder(design_run):
     )
     assert again.exit_code == 0, again.output
     assert json.loads(again.stdout)["a1"] == pytest.approx(summary["a1"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_the_sensitivities_block(design_run):
+    """`--sensitivities`: the derivatives of the optimum per parameter with their units, the
+    elasticities, and their bar chart; the config repeats the flag."""
+    summary, out = design_run
+    block = summary["sensitivities"]
+    names = ["stiffness", "payload_mass", "boom_mass", "boom_length", "frame_length"]
+    assert list(block["parameters"]) == names and block["through_motion"] is True
+    assert block["active_constraints"] == ["max_length"]
+    assert block["units"]["d_objective"]["stiffness"] == "N/(N/m)"
+    assert block["units"]["d_a1"]["payload_mass"] == "m/(kg)"
+    for name in names:
+        value = block["parameters"][name]["value"]
+        for key, y in (("d_objective", summary["objective_value"]), ("d_a1", summary["a1"])):
+            elasticity = block["elasticity"]["objective" if key == "d_objective" else "a1"]
+            assert elasticity[name] == pytest.approx(value / y * block[key][name], rel=1e-12)
+    # a longer boom needs more force at the same lengths
+    assert block["d_objective"]["boom_length"] > 0
+    assert (out / "sensitivities.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((out / "config.json").read_text())["sensitivities"] is True
+    assert "sensitivities" in json.loads((out / "summary.json").read_text())
 
 
 BAD = [

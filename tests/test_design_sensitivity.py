@@ -51,31 +51,28 @@ def _central(solve, params, name):
     ]
 
 
-def _compare(sensitivities, solve, params, names, rel, rel_objective=None):
+def _compare(sensitivities, solve, params, names):
     for k, name in enumerate(sensitivities.parameters):
         if name not in names:
             continue
         expected = _central(solve, params, name)
         got = [sensitivities.d_objective[k], sensitivities.d_a1[k], sensitivities.d_a2[k]]
-        tolerances = [rel_objective or rel, rel, rel]
-        for label, g, e, tol in zip(("f*", "a1*", "a2*"), got, expected, tolerances, strict=True):
-            assert g == pytest.approx(e, rel=tol), (name, label)
+        for label, g, e in zip(("f*", "a1*", "a2*"), got, expected, strict=True):
+            assert g == pytest.approx(e, rel=RELATIVE), (name, label)
 
 
 CASES = {
     # the longest length active, the shape free along it: the KKT system with one multiplier
-    "rms-max-length": ("rms", {"max_length": 1.2}, PARAMETERS, None),
-    # a vertex of two length limits: the constraints place the mounts; the exact peak's
-    # derivative along them against re-solved designs' sampled ones (their gradients are first
-    # order in the samples' spacing)
-    "peak-lengths": ("peak", {"min_length": 0.7, "max_length": 1.2}, PARAMETERS[:3], 1e-3),
+    "rms-max-length": ("rms", {"max_length": 1.2}, PARAMETERS),
+    # a vertex of two length limits: the constraints place the mounts, the exact peak follows
+    "peak-lengths": ("peak", {"min_length": 0.7, "max_length": 1.2}, PARAMETERS),
 }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_the_sensitivities_match_re_solved_designs(case):
-    objective, limits, names, rel_objective = CASES[case]
+    objective, limits, names = CASES[case]
     motion = _motion()
     design = jboom.design_mounting(motion=motion, objective=objective, **limits)
     sensitivities = jboom.design_sensitivities(design)
@@ -91,7 +88,7 @@ def test_the_sensitivities_match_re_solved_designs(case):
     def solve(params):
         return jboom.design_mounting(motion=motion, params=params, objective=objective, **limits)
 
-    _compare(sensitivities, solve, design.given, names, RELATIVE, rel_objective)
+    _compare(sensitivities, solve, design.given, names)
     elasticities = sensitivities.elasticities()
     assert elasticities["a1"][0] == pytest.approx(
         sensitivities.d_a1[0] * 5e5 / sensitivities.a1, rel=1e-12
@@ -115,7 +112,7 @@ def test_the_sensitivities_include_the_optimal_motion():
     def solve(params):
         return jboom.design_mounting(problem, params=params, objective="rms", **limits)
 
-    _compare(sensitivities, solve, design.given, names, RELATIVE)
+    _compare(sensitivities, solve, design.given, names)
 
 
 @pytest.mark.slow

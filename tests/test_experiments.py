@@ -120,3 +120,19 @@ def test_mounting_figures_smoke(tmp_path):
     assert summary["converged"]
     assert set(summary["active_constraints"]) == {"min_length", "max_length"}
     assert summary["peak_force"] < summary["fig8_0.5_1"]["peak_force"]  # Fig. 8a meets them
+
+
+@pytest.mark.slow  # compiles the design solve and its forward-mode sensitivities
+def test_design_sensitivity_smoke(tmp_path):
+    """experiments/design_sensitivity.py in SMOKE mode: a chart per design, the derivatives
+    per parameter, and the vertex design's mounts placed by its two active limits."""
+    out = tmp_path / "sensitivity"
+    _run("design_sensitivity.py", "--out", str(out), tmp_path=tmp_path)
+    names = {p.name for p in out.iterdir()}
+    assert {"mounting_sensitivities_rms.png", "mounting_sensitivities_peak.png"} <= names
+    rms, peak = json.loads((out / "results.json").read_text())
+    assert rms["active_constraints"] == ["max_length"]
+    assert set(peak["active_constraints"]) == {"min_length", "max_length"}
+    for summary in (rms, peak):
+        assert summary["through_motion"] is True
+        assert set(summary["d_objective"]) == {"stiffness", "payload_mass"}

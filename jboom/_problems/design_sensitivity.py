@@ -287,7 +287,7 @@ def _sensitivities(at, theta, x, bound, limits, active, objective: str):
     """(d a/d theta, d f*/d theta, nu, the stationarity residual, |grad f|, the KKT matrix's
     condition number, the motion) at the parameter values `theta` (see the module's
     docstring); `at`: the arguments of `_inputs_at` before `theta`; `bound`: the smooth
-    maximum's bound $\\log(2N)/\beta$ (0: none)."""
+    maximum's bound $\\log(2N)/\\beta$ (unused for `"rms"`)."""
     eye = jnp.eye(theta.size, dtype=theta.dtype)
     inputs, d_inputs = jax.vmap(
         lambda e: jax.jvp(lambda v: _inputs_at(*at, v), (theta,), (e,)), out_axes=(None, 0)

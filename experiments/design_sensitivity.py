@@ -25,6 +25,7 @@ jax.config.update("jax_enable_x64", True)
 
 import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
 from jboom.io import figure_png, provenance, sensitivity_figure, write_experiment  # noqa: E402
@@ -99,19 +100,30 @@ def main(argv=None):
     parser.add_argument("--docs", action="store_true")
     args = parser.parse_args(argv)
     results, charts = solve()
+    for summary in results:
+        print(summary["design"], summary["elasticity"])
+        for name, check in summary.get("finite_differences", {}).items():
+            print("  ", name, {k: f"{v['relative']:.2e}" for k, v in check.items()})
     docs = Path(__file__).resolve().parent.parent / "docs" / "figures"
+    # per design: the elasticities of f*, a1*, a2* (rows) per parameter (columns)
+    arrays = {
+        f"elasticity_{s['design']}": np.array(
+            [
+                [s["elasticity"][key][name] for name in PARAMETERS]
+                for key in ("objective", "a1", "a2")
+            ]
+        )
+        for s in results
+    }
     write_experiment(
         args.out,
         results=results,
+        arrays=arrays,
         config={"smoke": SMOKE, "n_control": N_CONTROL, "designs": DESIGNS, "steps": STEPS},
         provenance=provenance(),
         figures={f"mounting_sensitivities_{k}.png": figure_png(f) for k, f in charts.items()},
         docs_figures=docs if args.docs else None,
     )
-    for summary in results:
-        print(summary["design"], summary["elasticity"])
-        for name, check in summary.get("finite_differences", {}).items():
-            print("  ", name, {k: f"{v['relative']:.2e}" for k, v in check.items()})
 
 
 if __name__ == "__main__":

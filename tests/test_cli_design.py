@@ -48,6 +48,7 @@ def test_the_summary_and_the_folder(design_run):
     assert 0.3 <= summary["a1"] <= 1.5
     names = {p.name for p in out.iterdir()}
     assert {"summary.json", "config.json", "provenance.json", "arrays.npz", "mounting.png"} <= names
+    assert (out / "sensitivities.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     config = json.loads((out / "config.json").read_text())
     assert config["objective"] == "rms" and config["a1_bounds"] == [0.3, 1.5]
     assert config["n_control"] == 8
@@ -72,7 +73,7 @@ def test_the_summary_and_the_folder(design_run):
 @pytest.mark.slow
 def test_the_sensitivities_block(design_run):
     """`--sensitivities`: the derivatives of the optimum per parameter with their units, the
-    elasticities, and their bar chart; the config repeats the flag."""
+    elasticities; the config repeats the flag (the chart: in the folder's test)."""
     summary, out = design_run
     block = summary["sensitivities"]
     names = ["stiffness", "payload_mass", "boom_mass", "boom_length", "frame_length"]
@@ -87,7 +88,6 @@ def test_the_sensitivities_block(design_run):
             assert elasticity[name] == pytest.approx(value / y * block[key][name], rel=1e-12)
     # a longer boom needs more force at the same lengths
     assert block["d_objective"]["boom_length"] > 0
-    assert (out / "sensitivities.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((out / "config.json").read_text())["sensitivities"] is True
     assert "sensitivities" in json.loads((out / "summary.json").read_text())
 

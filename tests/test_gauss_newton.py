@@ -115,3 +115,33 @@ def test_optimum_agrees_with_scipy_and_is_stationary(optima):
         start = np.asarray(_start())
         at_start = (_scipy_loss(start + h * d) - _scipy_loss(start - h * d)) / (2 * h)
         assert abs(at_optimum) < 1e-4 * abs(at_start)
+
+
+@pytest.mark.slow
+def test_monotone_curvature_on_a_face_matches_the_loss():
+    """On a face of the monotone set ($z_j = 0$, a zero increment) the control points are
+    stationary in $z_j$, so the loss's second derivative along $z_j$ is the first-order term
+    $\\nabla_c f \\cdot \\partial^2 c/\\partial z_j^2$ alone: the curvature must hold the
+    residual's share of it (the multiplier of an active constraint $d_j \\ge 0$), checked
+    against a central second difference of the loss itself."""
+    space = jboom.SplineSpace(n_control=10, monotone=True)
+    params, man = jboom.BoomParameters(stiffness=STIFFNESS), jboom.Manoeuvre()
+    criterion = _criterion({"torque": 1.0, "residual": 100.0})
+    value, derivatives = residual_gauss_newton(criterion, params, man, space)
+    start = space.free_part(space.initial_coefficients(man.alpha_start, man.alpha_end))
+    j = 2
+    x = np.asarray(start).copy()
+    x[j] = 0.0
+    _, curvature = jax.jit(derivatives)(x)
+    value = jax.jit(value)
+    h = 1e-3
+    e = np.zeros(x.size)
+    e[j] = h
+    second = (float(value(x + e)) - 2 * float(value(x)) + float(value(x - e))) / h**2
+    # the loss without the residual term, for the size of the residual's share
+    _, free_only = residual_gauss_newton(
+        _criterion({"torque": 1.0, "residual": 1e-12}), params, man, space
+    )
+    torque_share = float(jax.jit(free_only)(x)[1][j, j])
+    assert abs(second - torque_share) > 0.1 * abs(second)  # the residual's share matters
+    assert float(curvature[j, j]) == pytest.approx(second, rel=1e-5)

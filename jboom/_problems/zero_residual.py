@@ -35,6 +35,7 @@ from .._simulation.integrate import SimulationSettings
 from .._simulation.sensitivities import (
     frame_end_forward,
     frame_end_jacobian,
+    frame_end_sensitivity,
     frame_end_transition,
     transition_order,
 )
@@ -44,6 +45,7 @@ __all__ = [
     "frame_end_forward",
     "frame_end_transition",
     "residual_and_jacobian",
+    "residual_sensitivity",
     "solve_zero_residual",
     "transition_order",
 ]
@@ -59,8 +61,23 @@ def residual_and_jacobian(x, params, manoeuvre, space, frame_start, settings):
     (`jboom._simulation.sensitivities.frame_end_jacobian`); NaN where diffrax failed.
     `params` and `manoeuvre` are constants (no derivative flows through this function)."""
     end, d_end, ok = frame_end_jacobian(x, params, manoeuvre, space, frame_start, settings)
-    nan = jnp.where(ok, 0.0, jnp.nan)
     alpha_end = space.motion(x, manoeuvre)(manoeuvre.duration)
+    return _scaled_residual(params, alpha_end, end, d_end, ok)
+
+
+def residual_sensitivity(params, motion, frame_start, settings):
+    """The scaled zero-residual constraint $r$ of `motion` and its $2 \\times$ `n_control`
+    Jacobian over the motion's control points (the fixed ends included), as
+    `residual_and_jacobian` computes it
+    (`jboom._simulation.sensitivities.frame_end_sensitivity`); NaN where diffrax failed."""
+    end, d_end, ok = frame_end_sensitivity(params, motion, frame_start, settings)
+    return _scaled_residual(params, motion(motion.duration), end, d_end, ok)
+
+
+def _scaled_residual(params, alpha_end, end, d_end, ok):
+    """`residual_constraint` of the end state `end` and its Jacobian from `d_end` (that of
+    `end`), both NaN where `ok` is false."""
+    nan = jnp.where(ok, 0.0, jnp.nan)
 
     def constraint(end):
         return residual_constraint(params, alpha_end, end[0], end[1])

@@ -45,6 +45,7 @@ from .integrate import SimulationSettings, integrate
 __all__ = [
     "frame_end_forward",
     "frame_end_jacobian",
+    "frame_end_sensitivity",
     "frame_end_transition",
     "transition_order",
 ]
@@ -158,22 +159,35 @@ def frame_end_jacobian(x, params, manoeuvre, space: SplineSpace, frame_start, se
     """$y(T) = (\\varphi(T), \\dot\\varphi(T))$ of the motion `space.motion(x, manoeuvre)`,
     its $2 \\times n$ Jacobian over `x`, and whether diffrax succeeded: one integration of the
     frame, its transition matrix $\\Phi$ and the sensitivity quadrature $Q$
-    ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$; see the module's docstring). $Q$
-    never enters the vector field, so the unrolled solver's stage combinations for it are dead
-    code that XLA removes: the cost is that of the frame and $\\Phi$ plus the quadrature's
-    integrand.
+    ($\\delta y(T) = \\Phi(T) Q(T)\\, \\partial c/\\partial x$; see the module's docstring and
+    `frame_end_sensitivity`).
 
     This is the continuous problem's sensitivity integrated by the same equal steps, not the
     derivative of the discrete simulation: the two differ by 2e-10 to 9e-10 relative
     (c = 1e5 to 1e7, T = 1 s, 20 control points, against `jax.jacfwd` through
     `frame_end_forward`). `params` and `manoeuvre` are constants (no derivative flows
     through this function)."""
-    _equal_steps(settings, "sensitivity quadrature")
-    motion = space.motion(x, manoeuvre)
-    duration = manoeuvre.duration
     dc_dx = jax.jacfwd(lambda y: space.motion(y, manoeuvre).coefficients)(x)
+    end, d_end, ok = frame_end_sensitivity(
+        params, space.motion(x, manoeuvre), frame_start, settings
+    )
+    return end, d_end @ dc_dx, ok
+
+
+def frame_end_sensitivity(params, motion: BoomMotion, frame_start, settings):
+    """$y(T) = (\\varphi(T), \\dot\\varphi(T))$ of `motion`, its $2 \\times$ `n_control`
+    Jacobian $\\Phi(T) Q(T)$ over the motion's control points $c$ (all of them, the fixed
+    ends included), and whether diffrax succeeded: one integration of the frame, its
+    transition matrix $\\Phi$ and the sensitivity quadrature
+    $Q(T) = \\int_0^T \\Phi^{-1} b\\,\\partial M/\\partial c\\,dt$. $Q$ never enters the vector
+    field, so the unrolled solver's stage combinations for it are dead code that XLA
+    removes: the cost is that of the frame and $\\Phi$ plus the quadrature's integrand.
+    `settings` must have `fixed_steps`; `params` and `motion` are constants (no derivative
+    flows through this function)."""
+    _equal_steps(settings, "sensitivity quadrature")
+    duration = motion.duration
     # every basis function in Taylor form, (K, n_control, p + 1)
-    basis = jnp.asarray(_bspline.taylor_matrix(space.n_control, space.degree)).transpose(0, 2, 1)
+    basis = jnp.asarray(_bspline.taylor_matrix(motion.n_control, motion.degree)).transpose(0, 2, 1)
     curve = motion.piecewise()
 
     def field(t, y, args):
@@ -194,12 +208,11 @@ def frame_end_jacobian(x, params, manoeuvre, space: SplineSpace, frame_start, se
 
     phi0 = frame_initial_angle(params, motion(0.0), frame_start)
     zero = jnp.zeros_like(phi0)
-    y0 = (phi0, zero, jnp.eye(2, dtype=phi0.dtype), jnp.zeros((2, space.n_control), phi0.dtype))
+    y0 = (phi0, zero, jnp.eye(2, dtype=phi0.dtype), jnp.zeros((2, motion.n_control), phi0.dtype))
     sol = integrate(field, y0, 0.0, duration, settings, forward=True)
     phi, phi_dot, transition, quadrature = (leaf[-1] for leaf in sol.ys)
     end = jnp.stack([phi, phi_dot])
-    d_end = transition @ quadrature @ dc_dx  # d(phi(T), phi'(T)) / dx
-    return end, d_end, sol.result == diffrax.RESULTS.successful
+    return end, transition @ quadrature, sol.result == diffrax.RESULTS.successful
 
 
 def transition_order(space: SplineSpace, settings: SimulationSettings) -> int:

@@ -96,22 +96,52 @@ def _check_run_simulation(simulation, settings, config: Problem) -> None:
     check_simulation(simulation, settings)
 
 
-def _check_run_geometry(params, simulation, margin: float = 1e-6) -> None:
-    """`check_geometry` along the simulated optimum; where $\\psi$ leaves the range the
-    cylinder can drive ($\\sin\\psi \\le$ `margin`, eq. 3) while its ends are in it, the
-    advice names the options that keep the motion in range."""
+def _singular_time(simulation, margin: float = 1e-6) -> int | None:
+    """The index of the time where $\\psi$ comes nearest the singularities of eq. (3), if it
+    leaves the range the cylinder can drive there ($\\sin\\psi \\le$ `margin`) while its ends
+    are in it; else `None`."""
     sin_psi = np.sin(simulation.psi)
     i = int(np.argmin(sin_psi))
     if sin_psi[i] <= margin and np.all(sin_psi[[0, -1]] > margin):
-        raise GeometryError(
-            f"eq. (3) is singular: the relative angle psi reaches "
-            f"{format_value(np.rad2deg(simulation.psi[i]), 'deg')} at "
-            f"t = {format_value(simulation.t[i], 's')}: the optimal motion leaves the range "
-            "the cylinder can drive, although its end angles are in it. Shorten the move "
-            "(--duration), keep alpha between its end angles (--monotone), or bound the "
-            "motion (--max-speed, --max-torque)."
-        )
+        return i
+    return None
+
+
+def _leaves_range(simulation, i: int, what: str = "the optimal motion") -> GeometryError:
+    """The error of a motion whose $\\psi$ leaves the cylinder's range at index `i`, with
+    the options that keep the motion in range."""
+    return GeometryError(
+        f"eq. (3) is singular: the relative angle psi reaches "
+        f"{format_value(np.rad2deg(simulation.psi[i]), 'deg')} at "
+        f"t = {format_value(simulation.t[i], 's')}: {what} leaves the range "
+        "the cylinder can drive, although its end angles are in it. Shorten the move "
+        "(--duration), keep alpha between its end angles (--monotone), or bound the "
+        "motion (--max-speed, --max-torque)."
+    )
+
+
+def _check_run_geometry(params, simulation) -> None:
+    """`check_geometry` along the simulated optimum; where $\\psi$ leaves the range the
+    cylinder can drive while its ends are in it (`_singular_time`), the advice names the
+    options that keep the motion in range."""
+    i = _singular_time(simulation)
+    if i is not None:
+        raise _leaves_range(simulation, i)
     check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
+
+
+def _check_level_geometry(check: refine.Check, sims) -> None:
+    """Raise `_leaves_range` where the optimum of a level and that of its check both leave
+    the cylinder's range: the optima of finer levels converge to theirs, so the run would
+    end in the same error after solving them."""
+    coarse, fine = sims[:2]
+    i = _singular_time(coarse)
+    if i is not None and _singular_time(fine) is not None:
+        what = (
+            f"the optimal motion with {check.n_control} control points (and that of its "
+            f"check with {check.check_n_control})"
+        )
+        raise _leaves_range(coarse, i, what)
 
 
 def _refinement(params, duration, n_save: int) -> int:
@@ -206,6 +236,7 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         )
         check = refine.check_level(coarse, fine, sims)
         levels.append(check)
+        _check_level_geometry(check, sims)
         criterion_ok, curves_ok = check.meets(config.rtol, config.curve_rtol)
         if fixed or (criterion_ok and curves_ok):
             return coarse, levels, sims

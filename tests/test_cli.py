@@ -2,6 +2,7 @@
 written)."""
 
 import json
+import types
 
 import numpy as np
 import pytest
@@ -153,3 +154,49 @@ def test_library_optimize_takes_the_problem_the_cli_takes(tmp_path):
     cli = json.loads(done.output)
     for key in ("criterion", "rms_torque", "phi_min", "phi_max", "residual_amplitude"):
         np.testing.assert_allclose(run.summary[key], cli[key], rtol=1e-12)
+
+
+def _lane(psi_deg):
+    """A stand-in simulation: psi (rad) on equal times over 30 s."""
+    psi = np.deg2rad(np.asarray(psi_deg, dtype=float))
+    return types.SimpleNamespace(psi=psi, t=np.linspace(0.0, 30.0, psi.size))
+
+
+def test_a_level_whose_optimum_and_check_leave_the_range_ends_the_run():
+    """The automatic choice of n_control stops at a level whose optimum and that of its
+    check both drive psi past 180 deg (finer levels converge to them): the error names psi's
+    extreme, where it is, the two levels and the options that keep the motion in range. A
+    level that leaves the range while its check does not (or the reverse) goes on."""
+    from jboom._studies.optimize_run import _check_level_geometry
+    from jboom._studies.refine import Check
+
+    check = Check(20, 35, 0.4, {"alpha": 0.1}, 1e-10)
+    out = _lane([45, 120, 269.973, 150, 85])
+    back = _lane([45, 120, 200, 150, 85])
+    inside = _lane([45, 120, 170, 150, 85])
+    with pytest.raises(jboom.GeometryError) as error:
+        _check_level_geometry(check, (out, back, out))
+    message = str(error.value)
+    assert "psi reaches 269.973 deg at t = 15 s" in message
+    assert "with 20 control points (and that of its check with 35)" in message
+    for option in ("--duration", "--monotone", "--max-speed", "--max-torque"):
+        assert option in message
+    _check_level_geometry(check, (out, inside, out))
+    _check_level_geometry(check, (inside, out, inside))
+    _check_level_geometry(check, (inside, inside, inside))
+
+
+@pytest.mark.slow
+def test_a_long_residual_weighted_move_that_leaves_psi_s_range_fails_at_its_first_level(tmp_path):
+    """`--duration 30 --weight residual=1`: the optimum swings the boom past 180 deg at the
+    first level and at its check; the run fails there (the error names those two levels),
+    exits non-zero and writes nothing."""
+    out = tmp_path / "out"
+    args = ["optimize", "--duration", "30", "--weight", "residual=1", "--out", str(out)]
+    result = CliRunner().invoke(main, [*args, "--no-plots"])
+    assert result.exit_code == 1
+    assert "eq. (3) is singular: the relative angle psi reaches" in result.output
+    assert "with 20 control points (and that of its check with 35)" in result.output
+    assert "Shorten the move (--duration)" in result.output and "--monotone" in result.output
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []

@@ -218,7 +218,9 @@ def _first_count(config: Problem) -> int:
 def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead=None):
     """The level of `jboom._studies.refine`'s rule: `(result, checks, simulations)` of the
     reported level (`checks`: the `refine.Check` of each level tried, the reported one
-    last; `simulations` from `refine.simulate_level`)."""
+    last; `simulations` from `refine.simulate_level`). A level whose optimum and check both
+    leave the cylinder's range ends the run (`_check_level_geometry`) before finer levels
+    are solved."""
     params, degree = solver.params, config.degree
     fixed = config.n_control is not None
     n = _first_count(config)

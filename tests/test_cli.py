@@ -200,3 +200,27 @@ def test_a_long_residual_weighted_move_that_leaves_psi_s_range_fails_at_its_firs
     assert "Shorten the move (--duration)" in result.output and "--monotone" in result.output
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_residual_term_that_the_control_points_cannot_resolve_names_a_shorter_move():
+    """Where the criterion has a residual term and the finest level allowed cannot place a
+    knot interval per period of the frame, the accuracy error says so and names a shorter
+    move; otherwise the generic advice alone."""
+    from jboom._studies.optimize_run import _residual_advice
+    from jboom._studies.refine import Check, refinement_failed
+
+    long = jboom.Problem(duration=30.0, weights={"residual": 1.0}, monotone=True)
+    advice = _residual_advice(long, long.parameters())
+    period = 2 * np.pi / float(jboom.frame_natural_frequency(long.parameters()))
+    assert f"frame's period ({period:.3g} s)" in advice
+    assert f"about {int(np.ceil(30.0 / period))} over T = 30 s" in advice
+    assert "more than the 97 that max_n_control = 200 allows" in advice
+    assert "Shorten the move (--duration" in advice
+    message = str(refinement_failed(Check(102, 199, 1.9, {}, 0.0), 1e-8, 200, advice))
+    assert advice in message and message.endswith("nothing was written.")
+    assert "Raise --max-n-control or loosen --rtol" in message
+    for quiet in (
+        long.replace(weights={"residual": 0.0, "torque": 1.0}),
+        long.replace(duration=1.0),
+    ):
+        assert _residual_advice(quiet, quiet.parameters()) == ""

@@ -17,7 +17,7 @@ from .._errors import (
     SimulationError,
     format_value,
 )
-from .._model.dynamics import check_geometry
+from .._model.dynamics import check_geometry, frame_natural_frequency
 from .._motion.trajectory import BoomMotion
 from .._optim.minimize import Status
 from .._problems.boom import OptimizationResult, optimize_motion
@@ -248,7 +248,8 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         wanted = 0
         if not criterion_ok:
             if intervals >= limit:
-                raise refine.refinement_failed(check, config.rtol, config.max_n_control)
+                advice = _residual_advice(config, params)
+                raise refine.refinement_failed(check, config.rtol, config.max_n_control, advice)
             wanted = min(refine.next_intervals(intervals, criterion, previous), limit)
         if not curves_ok:  # pursued where the prediction reaches curve_rtol below the cap
             for_curves = refine.next_intervals(intervals, curves, previous)
@@ -259,6 +260,28 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         n_next = wanted + degree
         coarse = fine if n_next == fine.motion.n_control else solver(n_next, fine.motion)
         n = n_next
+
+
+def _residual_advice(config: Problem, params) -> str:
+    """For a criterion with a `residual` term, where its knot intervals cannot come down to
+    the frame's period: the advice of a criterion that does not converge in `n_control`.
+    The undamped frame rings through the rest of the move after the boom's motion excites
+    it, and cancelling that vibration by $T$ takes a motion shaped on the frame's time
+    scale, which a spline resolves with knot intervals of the order of its period."""
+    if config.weights.get("residual", 0.0) <= 0:
+        return ""
+    period = 2 * math.pi / float(frame_natural_frequency(params, "boom"))
+    intervals = math.ceil(config.duration / period)
+    cap = (config.max_n_control - config.degree) // 2  # the finest level's knot intervals
+    if intervals <= cap:
+        return ""
+    return (
+        f"The residual term needs knot intervals of the order of the frame's period "
+        f"({period:.3g} s): about {intervals} over T = {config.duration:g} s, more than the "
+        f"{cap} that max_n_control = {config.max_n_control} allows. Shorten the move "
+        f"(--duration; about {cap * period:.2g} s at most), "
+        "or weigh the residual less (--weight residual=W)."
+    )
 
 
 def optimize(config: Problem | None = None) -> OptimizeRun:

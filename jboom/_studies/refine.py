@@ -245,14 +245,17 @@ def prior_orders(degree: int, rate: bool) -> tuple[float, float]:
     return max(2.0 * (degree + 1 - d), 1.0), max(degree - 2.0, 1.0)
 
 
-def refinement_failed(check: Check, rtol: float, max_n_control: int) -> OptimizationError:
-    """The error of a criterion that does not meet `rtol` below `max_n_control`."""
+def refinement_failed(
+    check: Check, rtol: float, max_n_control: int, advice: str = ""
+) -> OptimizationError:
+    """The error of a criterion that does not meet `rtol` below `max_n_control`; `advice`
+    (a sentence or nothing) comes before the generic fix."""
     return OptimizationError(
         f"the criterion's discretisation error estimate is {check.criterion:.2g} with "
         f"n_control = {check.n_control} (checked with {check.check_n_control}), above rtol = "
         f"{rtol:g}, and a finer check would exceed max_n_control = {max_n_control}: the "
-        "result is not as accurate as asked. Raise --max-n-control or loosen --rtol "
-        "(docs/accuracy.md); nothing was written."
+        f"result is not as accurate as asked. {advice}{' ' if advice else ''}Raise "
+        "--max-n-control or loosen --rtol (docs/accuracy.md); nothing was written."
     )
 
 

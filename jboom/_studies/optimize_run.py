@@ -17,7 +17,7 @@ from .._errors import (
     SimulationError,
     format_value,
 )
-from .._model.dynamics import check_geometry
+from .._model.dynamics import check_geometry, frame_natural_frequency
 from .._motion.trajectory import BoomMotion
 from .._optim.minimize import Status
 from .._problems.boom import OptimizationResult, optimize_motion
@@ -96,22 +96,52 @@ def _check_run_simulation(simulation, settings, config: Problem) -> None:
     check_simulation(simulation, settings)
 
 
-def _check_run_geometry(params, simulation, margin: float = 1e-6) -> None:
-    """`check_geometry` along the simulated optimum; where $\\psi$ leaves the range the
-    cylinder can drive ($\\sin\\psi \\le$ `margin`, eq. 3) while its ends are in it, the
-    advice names the options that keep the motion in range."""
+def _singular_time(simulation, margin: float = 1e-6) -> int | None:
+    """The index of the time where $\\psi$ comes nearest the singularities of eq. (3), if it
+    leaves the range the cylinder can drive there ($\\sin\\psi \\le$ `margin`) while its ends
+    are in it; else `None`."""
     sin_psi = np.sin(simulation.psi)
     i = int(np.argmin(sin_psi))
     if sin_psi[i] <= margin and np.all(sin_psi[[0, -1]] > margin):
-        raise GeometryError(
-            f"eq. (3) is singular: the relative angle psi reaches "
-            f"{format_value(np.rad2deg(simulation.psi[i]), 'deg')} at "
-            f"t = {format_value(simulation.t[i], 's')}: the optimal motion leaves the range "
-            "the cylinder can drive, although its end angles are in it. Shorten the move "
-            "(--duration), keep alpha between its end angles (--monotone), or bound the "
-            "motion (--max-speed, --max-torque)."
-        )
+        return i
+    return None
+
+
+def _leaves_range(simulation, i: int, what: str = "the optimal motion") -> GeometryError:
+    """The error of a motion whose $\\psi$ leaves the cylinder's range at index `i`, with
+    the options that keep the motion in range."""
+    return GeometryError(
+        f"eq. (3) is singular: the relative angle psi reaches "
+        f"{format_value(np.rad2deg(simulation.psi[i]), 'deg')} at "
+        f"t = {format_value(simulation.t[i], 's')}: {what} leaves the range "
+        "the cylinder can drive, although its end angles are in it. Shorten the move "
+        "(--duration), keep alpha between its end angles (--monotone), or bound the "
+        "motion (--max-speed, --max-torque)."
+    )
+
+
+def _check_run_geometry(params, simulation) -> None:
+    """`check_geometry` along the simulated optimum; where $\\psi$ leaves the range the
+    cylinder can drive while its ends are in it (`_singular_time`), the advice names the
+    options that keep the motion in range."""
+    i = _singular_time(simulation)
+    if i is not None:
+        raise _leaves_range(simulation, i)
     check_geometry(params, simulation.psi, simulation.t, lengths=simulation.cylinder_length)
+
+
+def _check_level_geometry(check: refine.Check, sims) -> None:
+    """Raise `_leaves_range` where the optimum of a level and that of its check both leave
+    the cylinder's range: the optima of finer levels converge to theirs, so the run would
+    end in the same error after solving them."""
+    coarse, fine = sims[:2]
+    i = _singular_time(coarse)
+    if i is not None and _singular_time(fine) is not None:
+        what = (
+            f"the optimal motion with {check.n_control} control points (and that of its "
+            f"check with {check.check_n_control})"
+        )
+        raise _leaves_range(coarse, i, what)
 
 
 def _refinement(params, duration, n_save: int) -> int:
@@ -188,7 +218,9 @@ def _first_count(config: Problem) -> int:
 def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead=None):
     """The level of `jboom._studies.refine`'s rule: `(result, checks, simulations)` of the
     reported level (`checks`: the `refine.Check` of each level tried, the reported one
-    last; `simulations` from `refine.simulate_level`)."""
+    last; `simulations` from `refine.simulate_level`). A level whose optimum and check both
+    leave the cylinder's range ends the run (`_check_level_geometry`) before finer levels
+    are solved."""
     params, degree = solver.params, config.degree
     fixed = config.n_control is not None
     n = _first_count(config)
@@ -206,6 +238,7 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         )
         check = refine.check_level(coarse, fine, sims)
         levels.append(check)
+        _check_level_geometry(check, sims)
         criterion_ok, curves_ok = check.meets(config.rtol, config.curve_rtol)
         if fixed or (criterion_ok and curves_ok):
             return coarse, levels, sims
@@ -215,7 +248,8 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         wanted = 0
         if not criterion_ok:
             if intervals >= limit:
-                raise refine.refinement_failed(check, config.rtol, config.max_n_control)
+                advice = _residual_advice(config, params)
+                raise refine.refinement_failed(check, config.rtol, config.max_n_control, advice)
             wanted = min(refine.next_intervals(intervals, criterion, previous), limit)
         if not curves_ok:  # pursued where the prediction reaches curve_rtol below the cap
             for_curves = refine.next_intervals(intervals, curves, previous)
@@ -226,6 +260,28 @@ def _choose_level(config: Problem, solver: _Solver, n_save: int, settings, ahead
         n_next = wanted + degree
         coarse = fine if n_next == fine.motion.n_control else solver(n_next, fine.motion)
         n = n_next
+
+
+def _residual_advice(config: Problem, params) -> str:
+    """For a criterion with a `residual` term, where its knot intervals cannot come down to
+    the frame's period: the advice of a criterion that does not converge in `n_control`.
+    The undamped frame rings through the rest of the move after the boom's motion excites
+    it, and cancelling that vibration by $T$ takes a motion shaped on the frame's time
+    scale, which a spline resolves with knot intervals of the order of its period."""
+    if config.weights.get("residual", 0.0) <= 0:
+        return ""
+    period = 2 * math.pi / float(frame_natural_frequency(params, "boom"))
+    intervals = math.ceil(config.duration / period)
+    cap = (config.max_n_control - config.degree) // 2  # the finest level's knot intervals
+    if intervals <= cap:
+        return ""
+    return (
+        f"The residual term needs knot intervals of the order of the frame's period "
+        f"({period:.3g} s): about {intervals} over T = {config.duration:g} s, more than the "
+        f"{cap} that max_n_control = {config.max_n_control} allows. Shorten the move "
+        f"(--duration; about {cap * period:.2g} s at most), "
+        "or weigh the residual less (--weight residual=W)."
+    )
 
 
 def optimize(config: Problem | None = None) -> OptimizeRun:

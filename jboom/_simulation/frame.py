@@ -295,6 +295,8 @@ class FrameMeasures(eqx.Module):
     - `mean_square_deflection`: $\\frac1T\\int_0^T (\\varphi - \\varphi_{eq}(\\alpha(t)))^2 dt$ (rad$^2$);
     - `mean_square_rod_force`: $\\frac1T\\int_0^T F_1^2 dt$ (N$^2$);
     - `rod_force`: $F_1$ (N) on `n_grid` equally spaced times in $[0, T]$;
+    - `phi`, `phi_dot`: $\\varphi$ (rad) and $\\dot\\varphi$ (rad/s) on that grid (its two ends
+      for `end_only`), with the same derivatives as the rest;
     - `succeeded`: whether diffrax succeeded.
     """
 
@@ -303,6 +305,8 @@ class FrameMeasures(eqx.Module):
     mean_square_deflection: jax.Array
     mean_square_rod_force: jax.Array
     rod_force: jax.Array
+    phi: jax.Array
+    phi_dot: jax.Array
     succeeded: jax.Array
 
 
@@ -347,13 +351,13 @@ def _measure_initial(spec: _MeasureSpec, params: BoomParameters):
 
 
 def _measure_outputs(ys, ok):
-    """(phi on the grid, phi_dot at T, the integrals at T, success as 1.0/0.0)."""
+    """(phi and phi_dot on the grid, the integrals at T, success as 1.0/0.0)."""
     phi, phi_dot, *integrals = ys
     if integrals:
         values = jnp.stack([q[-1] for q in integrals])
     else:
         values = jnp.zeros((0, *phi.shape[1:]), phi.dtype)
-    return phi, phi_dot[-1], values, jnp.where(ok, 1.0, 0.0).astype(phi.dtype)
+    return phi, phi_dot, values, jnp.where(ok, 1.0, 0.0).astype(phi.dtype)
 
 
 def _grid(spec: _MeasureSpec, duration):
@@ -435,7 +439,7 @@ def _measures_of_spline_jvp(spec: _MeasureSpec, primals, tangents):
     phi_j, phi_dot_j, values_j = jacobian
     tangent = (
         jnp.einsum("tj,j->t", phi_j, dc),
-        phi_dot_j @ dc,
+        jnp.einsum("tj,j->t", phi_dot_j, dc),
         jnp.einsum("...j,j->...", values_j, dc),
         jnp.zeros_like(outputs[3]),
     )
@@ -511,6 +515,8 @@ def frame_measures(
             mean_square_deflection=nan,
             mean_square_rod_force=nan,
             rod_force=jnp.zeros((0,), phi_start.dtype),
+            phi=jnp.stack([phi_start, phi_end]),
+            phi_dot=jnp.stack([jnp.zeros_like(phi_dot_end), phi_dot_end]),
             succeeded=succeeded,
         )
     if end_only:
@@ -528,7 +534,8 @@ def frame_measures(
         outputs = _measures_of_spline(spec, motion.coefficients, duration, params)
     else:
         outputs = _measures_plain(spec, motion, params, forward=False)
-    phi, phi_dot_end, values, ok = outputs
+    phi, phi_dot, values, ok = outputs
+    phi_dot_end = phi_dot[-1]
     squares = dict(zip(kept, values, strict=True))
     nan = jnp.full_like(phi_dot_end, jnp.nan)
     ts = jnp.linspace(0.0, 1.0, n_grid) * duration
@@ -541,6 +548,8 @@ def frame_measures(
         mean_square_deflection=squares.get("deflection", nan),
         mean_square_rod_force=squares.get("rod_force", nan),
         rod_force=force[:0] if end_only else force,
+        phi=phi,
+        phi_dot=phi_dot,
         succeeded=ok > 0.5,
     )
 

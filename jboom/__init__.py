@@ -73,6 +73,8 @@ _EXPORTS = {
     "Problem": "_problems.problem",
     "OptimizeRun": "_studies.optimize_run",
     "optimize": "_studies.optimize_run",
+    "CodesignResult": "_problems.codesign",
+    "codesign_mounting": "_problems.codesign",
     "MountingConstraint": "_problems.mounting",
     "MountingDesign": "_problems.mounting",
     "design_mounting": "_problems.mounting",
@@ -180,6 +182,8 @@ if TYPE_CHECKING:
     from ._problems.boom import constraint_simulation as constraint_simulation
     from ._problems.boom import optimize_motion as optimize_motion
     from ._problems.boom import solve_motion as solve_motion
+    from ._problems.codesign import CodesignResult as CodesignResult
+    from ._problems.codesign import codesign_mounting as codesign_mounting
     from ._problems.cylinder import CylinderResult as CylinderResult
     from ._problems.cylinder import cylinder_end_angles as cylinder_end_angles
     from ._problems.cylinder import evaluate_cylinder_motion as evaluate_cylinder_motion

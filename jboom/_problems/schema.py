@@ -682,6 +682,27 @@ OPTIONS: dict[str, Option] = {
             commands=("design",),
         ),
         Option(
+            "codesign",
+            bool,
+            False,
+            "design",
+            "Co-design: optimise the motion's control points and the mounts together for the "
+            "rod-force objective (peak or rms), from the sequential design (motion first, then "
+            "mounting)",
+            commands=("design",),
+        ),
+        Option(
+            "torque_weight",
+            float,
+            0.0,
+            "design",
+            "Co-design: the weight w of the torque term C_delta in the objective "
+            "sqrt(F^2 + (w C_delta)^2)",
+            unit="1/m",
+            low=0.0,
+            commands=("design",),
+        ),
+        Option(
             "chunk_size",
             int,
             64,

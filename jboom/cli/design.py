@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import click
 
-from .._errors import JboomError, OptimizationError
+from .._errors import JboomError, OptimizationError, ParameterError
 from .._io.folders import MANIFEST, check_output_folder, manifest_bytes
 from ._common import Command, command_values, configure_jax, fail, result_options, schema_options
 
@@ -28,6 +28,12 @@ UNITS = {
     "cylinder_length_min": "m",
     "cylinder_length_max": "m",
     "smoothing_bound": "objective's unit (smooth maximum minus the samples' maximum, at most)",
+    "torque_weight": "1/m (co-design: J = sqrt(F^2 + (w C_delta)^2))",
+    "torque_criterion": "N m (C_delta of the motion)",
+    "criterion": "N m (the problem's criterion of the motion)",
+    "rms_torque": "N m",
+    "objective_force": "N (co-design: the rod-force part F of J)",
+    "gain": "relative (co-design: 1 - J / J of the sequential design)",
     "constraints": "value, limit, margin in SI units (m, m/s; bounds in m); multiplier: "
     "d(optimal objective)/d(limit)",
 }
@@ -39,7 +45,8 @@ UNITS = {
 def design(config_file, out, overwrite, as_json, no_plots, **options):
     """Design the cylinder's mounts a1 (boom) and a2 (frame) for the optimal motion of the
     problem: minimise the peak or RMS rod force (eq. 3) or the peak stroke speed, within
-    bounds on the mounts and limits on the cylinder's length, stroke ratio and speed."""
+    bounds on the mounts and limits on the cylinder's length, stroke ratio and speed. With
+    --codesign, the motion and the mounts together (peak or RMS rod force)."""
     try:
         values = command_values(config_file, options, "design")
         from .._problems.schema import check_keys, options_for
@@ -55,17 +62,38 @@ def design(config_file, out, overwrite, as_json, no_plots, **options):
         problem = Problem({k: v for k, v in values.items() if k not in names})
         from .._io.files import json_bytes, npz_bytes, write_directory
         from .._io.provenance import provenance
-        from .._problems.mounting import design_mounting
 
-        result = design_mounting(problem, **settings)
+        codesign = settings.pop("codesign")
+        if codesign:
+            from .._problems.codesign import codesign_mounting
+
+            if settings.pop("stiffness_range") is not None:
+                raise ParameterError(
+                    "--codesign designs for the problem's stiffness: drop --stiffness-range "
+                    "(a robust design is a mounting design for a given motion)."
+                )
+            settings.pop("robust")
+            result = codesign_mounting(problem, **settings)
+        else:
+            from .._problems.mounting import design_mounting
+
+            if settings.pop("torque_weight"):
+                raise ParameterError(
+                    "--torque-weight weighs the motion's torque term in a co-design: give "
+                    "--codesign, or drop it (the mounting alone does not change the torque)."
+                )
+            result = design_mounting(problem, **settings)
         if not result.converged:
             raise OptimizationError(
-                f"the mounting design did not converge ({result.outer_iterations} outer "
-                "iterations); relax the limits or widen the bounds."
+                f"the {'co-design' if codesign else 'mounting design'} did not converge "
+                f"({result.outer_iterations} outer iterations); relax the limits or widen the "
+                "bounds."
             )
         summary = dict(result.summary(), units=UNITS)
         arrays = result.arrays()
         config = {**problem.to_dict(), **{k: v for k, v in settings.items() if v is not None}}
+        if codesign:
+            config["codesign"] = True
         files = {
             "summary.json": json_bytes(summary),
             "config.json": json_bytes(config),
@@ -75,8 +103,11 @@ def design(config_file, out, overwrite, as_json, no_plots, **options):
         if not no_plots:
             from .._io.plotting import figure_png, mounting_figure
 
+            what = (
+                "co-design of motion and mounting" if codesign else "design for the optimal motion"
+            )
             title = (
-                f"{result.objective} design for the optimal motion {problem.alpha_start:g}° → "
+                f"{result.objective} {what} {problem.alpha_start:g}° → "
                 f"{problem.alpha_end:g}° in {problem.duration:g} s"
             )
             files["mounting.png"] = figure_png(mounting_figure(arrays, title))
@@ -100,3 +131,10 @@ def design(config_file, out, overwrite, as_json, no_plots, **options):
             f"{s['cylinder_length_max']:.4f} m (ratio {s['stroke_ratio']:.4f}); active: "
             f"{active}; {s['iterations']} iterations. Results in {out}/"
         )
+        if s.get("codesign"):
+            click.echo(
+                f"Co-design: objective {s['objective_value']:.0f} N against "
+                f"{s['sequential']['objective_value']:.0f} N of the sequential design (gain "
+                f"{100 * s['gain']:.2f} %); the motion's C_delta {s['torque_criterion']:.0f} N m "
+                f"(sequential {s['sequential']['torque_criterion']:.0f} N m)."
+            )

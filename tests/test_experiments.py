@@ -120,3 +120,15 @@ def test_mounting_figures_smoke(tmp_path):
     assert summary["converged"]
     assert set(summary["active_constraints"]) == {"min_length", "max_length"}
     assert summary["peak_force"] < summary["fig8_0.5_1"]["peak_force"]  # Fig. 8a meets them
+
+
+@pytest.mark.slow  # the sequential design and the co-design's compiles: about two minutes
+def test_codesign_table_smoke(tmp_path):
+    """experiments/codesign_table.py in SMOKE mode: one row whose co-design is no worse than
+    the sequential design."""
+    out = tmp_path / "codesign"
+    _run("codesign_table.py", "--out", str(out), tmp_path=tmp_path)
+    (row,) = json.loads((out / "benchmark.json").read_text())["rows"]
+    assert row["converged"] and 0 <= row["gain"] < 1
+    assert row["codesign"] <= row["sequential"]
+    assert (out / "table.md").read_text().count("\n") == 2

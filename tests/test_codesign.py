@@ -53,33 +53,32 @@ def _at(z):
     return evaluate(z[: SPACE.n_free], np.exp(z[SPACE.n_free :]))
 
 
-def _gradients(z, h=1e-5):
-    """Central differences of the RMS force and of L_max over z = (free, log a)."""
+def _gradient(z, h=1e-5):
+    """Central differences of the RMS force of the independent evaluation over
+    z = (free, log a)."""
     rows = []
     for k in range(z.size):
         step = np.zeros_like(z)
         step[k] = h
-        up, down = _at(z + step), _at(z - step)
-        rows.append([(up[0] - down[0]) / (2 * h), (up[2] - down[2]) / (2 * h)])
-    return np.array(rows).T
+        rows.append((_at(z + step)[0] - _at(z - step)[0]) / (2 * h))
+    return np.array(rows)
 
 
 @pytest.mark.slow
-def test_the_codesign_is_a_stationary_point(codesign):
-    """With L_max <= 1.2 m active, the objective's gradient is a non-negative multiple of the
-    constraint's (KKT), by central differences of the independent evaluation; at the
-    sequential design it is not."""
-    assert codesign.converged and codesign.improved
-    assert "max_length" in codesign.design.active_constraints
-    residuals = []
-    for result in (codesign.design, codesign.sequential):
-        g_force, g_length = _gradients(_variables(result))
-        multiplier = -(g_force @ g_length) / (g_length @ g_length)
-        residuals.append(np.linalg.norm(g_force + multiplier * g_length))
-        assert multiplier > 0
-    start_scale = np.linalg.norm(_gradients(_variables(codesign.sequential))[0])
-    assert residuals[0] <= 1e-5 * start_scale
-    assert residuals[1] >= 1e-2 * start_scale
+def test_the_codesign_is_a_stationary_point():
+    """Within the bounds alone (the stroke ratio inactive), the mounts run to their upper
+    bounds and the motion is stationary: the independent RMS force's gradient in the free
+    control points vanishes (against its size at the sequential design's motion), and in
+    the mounts it points outward (non-negative multipliers of the upper bounds)."""
+    result = jboom.codesign_mounting(PROBLEM, objective="rms")
+    assert result.converged and result.improved
+    assert set(result.design.active_constraints) == {"a1_max", "a2_max"}
+    n = SPACE.n_free
+    gradient = _gradient(_variables(result))
+    start = _gradient(_variables(result.sequential))
+    assert np.linalg.norm(start[:n]) > 1e-2 * np.linalg.norm(start)
+    assert np.linalg.norm(gradient[:n]) <= 1e-5 * np.linalg.norm(start[:n])
+    assert np.all(gradient[n:] < 0)
 
 
 @pytest.mark.slow

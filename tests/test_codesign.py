@@ -118,8 +118,9 @@ def test_jboom_design_codesign_writes_the_folder(tmp_path):
         assert key in summary
     assert summary["objective_value"] <= summary["sequential"]["objective_value"]
     assert json.loads((out / "config.json").read_text())["codesign"] is True
-    arrays = np.load(out / "arrays.npz")
-    assert {"alpha", "alpha_sequential", "rod_force", "rod_force_sequential"} <= set(arrays)
+    with np.load(out / "arrays.npz") as arrays:
+        names = set(arrays.files)
+    assert {"alpha", "alpha_sequential", "rod_force", "rod_force_sequential"} <= names
 
 
 BAD = [

@@ -136,3 +136,15 @@ def test_design_sensitivity_smoke(tmp_path):
     for summary in (rms, peak):
         assert summary["through_motion"] is True
         assert set(summary["d_objective"]) == {"stiffness", "payload_mass"}
+
+
+@pytest.mark.slow  # the sequential design and the co-design's compiles: about two minutes
+def test_codesign_table_smoke(tmp_path):
+    """experiments/codesign_table.py in SMOKE mode: one row whose co-design is no worse than
+    the sequential design."""
+    out = tmp_path / "codesign"
+    _run("codesign_table.py", "--out", str(out), tmp_path=tmp_path)
+    (row,) = json.loads((out / "benchmark.json").read_text())["rows"]
+    assert row["converged"] and 0 <= row["gain"] < 1
+    assert row["codesign"] <= row["sequential"]
+    assert (out / "table.md").read_text().count("\n") == 2

@@ -84,8 +84,11 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/codesign_table"))
     parser.add_argument("--docs", action="store_true")
+    parser.add_argument(
+        "--cases", type=int, default=len(CASES), help="the first N cases only (as listed)"
+    )
     args = parser.parse_args(argv)
-    rows = [run_case(objective, limits) for objective, limits in CASES]
+    rows = [run_case(objective, limits) for objective, limits in CASES[: args.cases]]
     text = table(rows)
     docs = Path(__file__).resolve().parent.parent / "docs" / "mounting-design.md"
     report = {"smoke": SMOKE, "n_control": N_CONTROL, "rows": rows, "provenance": provenance()}

@@ -259,6 +259,11 @@ def scaling_figure(report):
     return fig
 
 
+def casadi_build(row) -> str:
+    """The CasADi build of a row of `bench_casadi`, in words."""
+    return "C code (gcc -O2)" if row["jit"] else "virtual machine"
+
+
 def markdown(report) -> str:
     """The tables of `docs/sweeps.md` from a report."""
     m, j = report["machine"], report["jboom"]
@@ -282,9 +287,8 @@ def markdown(report) -> str:
         f"{loop['converged']}/{report['points']} |",
     ]
     for row in report["casadi"]:
-        label = "C code (gcc -O2)" if row["jit"] else "virtual machine"
         lines.append(
-            f"| CasADi + IPOPT, {label}, warm-started | {row['seconds']:.1f} s | "
+            f"| CasADi + IPOPT, {casadi_build(row)}, warm-started | {row['seconds']:.1f} s | "
             f"{row['build_seconds']:.1f} s | {row['solves_per_second']:.2f} | "
             f"{row['success']}/{report['points']} |"
         )

@@ -28,8 +28,17 @@ $K = c\\,l_2^2$, with the frame (2b) $J_2\\ddot\\varphi = -M - m_2 g\\,\\mathrm{
 - $\\varphi_{eq}(\\alpha_T)$ by Brent's method (`jboom.reference.frame_equilibrium`), a
   parameter of the NLP with $c$.
 
-IPOPT minimizes over $x$ with CasADi's exact Hessian (an unconstrained NLP of $n - 2k$
-variables: single shooting through the unrolled integrator).
+IPOPT minimizes over $x$ with CasADi's exact Hessian (an NLP of $n - 2k$ variables: single
+shooting through the unrolled integrator).
+
+**Variants.** With `rate_weight=None` the torque-rate weight $\\delta$ is a parameter of the NLP
+beside $c$ (one NLP for a sweep over $\\delta \\times c$). With `zero_residual=True` the NLP
+minimizes the torque term alone subject to the frame's terminal rest, the two equality
+constraints
+$$\\Big(\\frac{\\varphi(T) - \\varphi_{eq}(\\alpha_T)}{d},\\;\\frac{\\dot\\varphi(T)}{\\omega d}\\Big) = 0,
+\\qquad d = S/K,\\quad \\omega = \\sqrt{K/J_2}$$
+(as `jboom.MotionConstraints(zero_residual=True)`), with IPOPT's exact Hessian of the
+Lagrangian.
 """
 
 from __future__ import annotations
@@ -93,7 +102,10 @@ class CasadiSweep:
     - `residual_weight`: $w$; 0 leaves the frame out of the NLP (a simulation-free problem).
     - `rate_weight`: $\\delta$ (s): the torque term becomes the comprehensive criterion's
       $\\frac1T\\int (M^2 + \\delta^2 \\dot M^2)\\,dt$, $\\dot M = J\\dddot\\alpha - S\\sin\\alpha\\,\\dot\\alpha$
-      (as `jboom.TorqueRate`), by the same quadrature.
+      (as `jboom.TorqueRate`), by the same quadrature; `None`: $\\delta$ is a parameter of
+      the NLP, given to each `solve`.
+    - `zero_residual`: constrain the residual vibration to zero (see "Variants"); the
+      `residual_weight` must then be 0.
     - `n_steps`: equal DOP853 steps of the frame over $[0, T]$ (size it for the stiffest
       point of the sweep, as jboom's `fixed_steps`).
     - `tol`: IPOPT's convergence tolerance.
@@ -109,7 +121,8 @@ class CasadiSweep:
         ends: str = "rest",
         quadrature_order: int = 8,
         residual_weight: float = 1.0,
-        rate_weight: float = 0.0,
+        rate_weight: float | None = 0.0,
+        zero_residual: bool = False,
         n_steps: int = 0,
         tol: float = 1e-10,
         jit: bool = False,
@@ -117,8 +130,11 @@ class CasadiSweep:
     ):
         import casadi as ca
 
+        if zero_residual and residual_weight != 0:
+            raise ValueError("zero_residual constrains the residual: give residual_weight=0.")
         start = time.perf_counter()
         self.params = params
+        self.rate_parameter = rate_weight is None
         self.alpha_start = float(manoeuvre.alpha_start)
         self.alpha_end = float(manoeuvre.alpha_end)
         self.duration = T = float(manoeuvre.duration)
@@ -134,6 +150,8 @@ class CasadiSweep:
         x = ca.MX.sym("x", self.n_free)
         K = ca.MX.sym("K")  # c l2^2
         phi_eq_end = ca.MX.sym("phi_eq_end")
+        delta = ca.MX.sym("delta") if self.rate_parameter else rate_weight
+        p = ca.vertcat(K, phi_eq_end, *([delta] if self.rate_parameter else []))
         coefficients = ca.vertcat(*([self.alpha_start] * self.k), x, *([self.alpha_end] * self.k))
 
         def torque(s):
@@ -147,16 +165,16 @@ class CasadiSweep:
         s_q = (0.5 * (edges[1:] + edges[:-1])[:, None] + half * nodes).ravel()
         w_q = (half * weights).ravel()
         mean_square_torque = ca.dot(ca.DM(w_q), torque(s_q) ** 2)
-        if rate_weight > 0:
+        if self.rate_parameter or rate_weight > 0:
             b0, b1, b3 = (_sparse(_basis(n_control, degree, s_q, d)) for d in (0, 1, 3))
             rate = (
                 J * (b3 @ coefficients) / T**3
                 - S * ca.sin(b0 @ coefficients) * (b1 @ coefficients) / T
             )
-            mean_square_torque = mean_square_torque + rate_weight**2 * ca.dot(ca.DM(w_q), rate**2)
-        if residual_weight == 0:
+            mean_square_torque = mean_square_torque + delta**2 * ca.dot(ca.DM(w_q), rate**2)
+        if residual_weight == 0 and not zero_residual:
             loss = mean_square_torque / S**2
-            self._finish(x, K, phi_eq_end, loss, ca.MX.zeros(1), tol, jit, ipopt_options, start)
+            self._finish(x, p, loss, ca.MX.zeros(1), None, tol, jit, ipopt_options, start)
             return
         if n_steps < 1:
             raise ValueError("n_steps (equal DOP853 steps of the frame) must be >= 1.")
@@ -189,16 +207,18 @@ class CasadiSweep:
         residual_square = (phi_end - phi_eq_end) ** 2 + phi_dot_end**2 * J2 / K
 
         loss = mean_square_torque / S**2 + residual_weight * residual_square * K**2 / S**2
-        self._finish(x, K, phi_eq_end, loss, residual_square, tol, jit, ipopt_options, start)
+        terminal = None
+        if zero_residual:  # (phi(T) - phi_eq) / d and phi'(T) / (omega d), d = S/K
+            terminal = ca.vertcat(phi_end - phi_eq_end, phi_dot_end * ca.sqrt(J2 / K)) * K / S
+        self._finish(x, p, loss, residual_square, terminal, tol, jit, ipopt_options, start)
 
-    def _finish(self, x, K, phi_eq_end, loss, residual_square, tol, jit, ipopt_options, start):
-        """Build the measures function and IPOPT's solver for the loss."""
+    def _finish(self, x, p, loss, residual_square, terminal, tol, jit, ipopt_options, start):
+        """Build the measures function and IPOPT's solver for the loss, subject to
+        `terminal == 0` unless it is `None`."""
         import casadi as ca
 
         self._measures = ca.Function(
-            "measures",
-            [x, ca.vertcat(K, phi_eq_end)],
-            [loss, ca.sqrt(residual_square), ca.gradient(loss, x)],
+            "measures", [x, p], [loss, ca.sqrt(residual_square), ca.gradient(loss, x)]
         )
         options = {
             "print_time": False,
@@ -210,7 +230,11 @@ class CasadiSweep:
         }
         if jit:  # C code of the NLP's functions, compiled by the system's C compiler
             options.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"]})
-        nlp = {"x": x, "p": ca.vertcat(K, phi_eq_end), "f": loss}
+        nlp = {"x": x, "p": p, "f": loss}
+        self._n_constraints = 0
+        if terminal is not None:
+            nlp["g"] = terminal
+            self._n_constraints = terminal.shape[0]
         self._solver = ca.nlpsol("boom", "ipopt", nlp, options)
         self.build_seconds = time.perf_counter() - start
 
@@ -225,15 +249,21 @@ class CasadiSweep:
         coefficients = np.linalg.lstsq(basis, profile, rcond=None)[0]
         return coefficients[self.k : self.n_control - self.k]
 
-    def solve(self, stiffness: float, x0=None) -> CasadiPoint:
+    def solve(self, stiffness: float, x0=None, rate_weight: float | None = None) -> CasadiPoint:
         """Optimize at base stiffness `stiffness` (N/m) from the free control points `x0`
-        (default: `initial_free()`)."""
+        (default: `initial_free()`), with the torque-rate weight `rate_weight` (s) where it is
+        a parameter of the NLP (required there, refused otherwise)."""
+        if self.rate_parameter != (rate_weight is not None):
+            raise ValueError("give rate_weight exactly when the NLP was built with None.")
         x0 = self.initial_free() if x0 is None else np.asarray(x0)
         point_params = eqx.tree_at(lambda p: p.stiffness, self.params, np.float64(stiffness))
         K = stiffness * self.l2_squared
         parameters = [K, frame_equilibrium(point_params, self.alpha_end)]
+        if self.rate_parameter:
+            parameters.append(float(rate_weight))
+        bounds = {"lbg": 0.0, "ubg": 0.0} if self._n_constraints else {}
         start = time.perf_counter()
-        out = self._solver(x0=x0, p=parameters)
+        out = self._solver(x0=x0, p=parameters, **bounds)
         seconds = time.perf_counter() - start
         stats = self._solver.stats()
         x = np.asarray(out["x"]).ravel()
@@ -251,11 +281,14 @@ class CasadiSweep:
             seconds=seconds,
         )
 
-    def sweep(self, stiffness) -> list[CasadiPoint]:
-        """Solve at every value of `stiffness` in order, each from the previous optimum."""
+    def sweep(self, stiffness, rate_weight=None) -> list[CasadiPoint]:
+        """Solve at every value of `stiffness` in order (with the matching value of
+        `rate_weight` where it is a parameter of the NLP), each from the previous optimum."""
         points, x0 = [], None
-        for c in np.asarray(stiffness, dtype=float):
-            point = self.solve(float(c), x0)
+        stiffness = np.asarray(stiffness, dtype=float)
+        rates = [None] * stiffness.size if rate_weight is None else np.asarray(rate_weight)
+        for c, delta in zip(stiffness, rates, strict=True):
+            point = self.solve(float(c), x0, None if delta is None else float(delta))
             points.append(point)
             x0 = point.coefficients[self.k : self.n_control - self.k]
         return points

@@ -109,6 +109,22 @@ class Case:
             constraints=constraints,
         )
 
+    def memory(self, size: int) -> dict:
+        """XLA's memory analysis of `solve_batch`'s program for `size` lanes on one device
+        (compiled ahead of time for it: the compile time again)."""
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        from jboom._studies.batch import _solve_sharded
+
+        batch = _take_points(self.batch, np.arange(size) % self.points)
+        sharding = NamedSharding(
+            Mesh(np.asarray(jax.devices()[:1]), ("points",)), PartitionSpec("points")
+        )
+        lowered = _solve_sharded.lower(batch, self.space, self.settings, self.frame, sharding)
+        analysis = lowered.lowered.compile().memory_analysis()  # jax.stages.Lowered
+        names = ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes")
+        return {name: int(getattr(analysis, name)) for name in names}
+
     @property
     def n_steps(self) -> int:
         """The equal steps of the frame simulation in the optimized problem."""
@@ -207,6 +223,29 @@ def bench_scaling(case: Case, sizes) -> list[dict]:
     return rows
 
 
+def diagnose(case: Case, size: int) -> dict:
+    """Where a batch of `size` lanes loses throughput against the case's `points`-lane
+    batch: one call of `size` lanes against `size / points` calls of `points` lanes (the same
+    lanes, the smaller program), and both programs' memory (XLA's temporaries per lane)."""
+    calls = size // case.points
+    index = np.arange(size) % case.points
+    case.solve(index)  # compiled (and timed) by the scaling rows when `size` is among them
+    one = min(_timed(lambda: case.solve(index))[0] for _ in range(2))
+    chunked = min(
+        _timed(lambda: [case.solve(np.arange(case.points)) for _ in range(calls)])[0]
+        for _ in range(2)
+    )
+    memory = {n: case.memory(n) for n in (case.points, size)}
+    return {
+        "batch": size,
+        "one_call_seconds": one,
+        "chunked_seconds": chunked,
+        "chunk": case.points,
+        "memory": {str(n): m for n, m in memory.items()},
+        "temp_bytes_per_lane": {str(n): m["temp_size_in_bytes"] / n for n, m in memory.items()},
+    }
+
+
 def run_case(name: str, args, sizes) -> dict:
     case = Case(name, args)
     jboom_row, reference = bench_jboom(case, args.runs)
@@ -235,6 +274,7 @@ def run_case(name: str, args, sizes) -> dict:
         "end_to_end_ratio_vs_faster_casadi": min(r["end_to_end_seconds"] for r in casadi)
         / jboom_total,
         "scaling": bench_scaling(case, sizes),
+        "diagnosis": [diagnose(case, size) for size in args.diagnose],
     }
 
 
@@ -287,6 +327,21 @@ def markdown(report) -> str:
                 f"{s['mean_iterations']:.1f} / {s['max_iterations']} | "
                 f"{s['lane_iterations_per_second']:.0f} |"
             )
+    diagnoses = [(row["case"], d) for row in report["cases"] for d in row["diagnosis"]]
+    if diagnoses:
+        lines += [
+            "",
+            "| case | batch | one call | chunks of the small batch | XLA temporaries per lane "
+            "(small batch; this batch) |",
+            "|---|---|---|---|---|",
+        ]
+    for name, d in diagnoses:
+        per_lane = d["temp_bytes_per_lane"]
+        lines.append(
+            f"| {name} | {d['batch']} | {d['one_call_seconds']:.2f} s | "
+            f"{d['chunked_seconds']:.2f} s ({d['batch'] // d['chunk']} x {d['chunk']}) | "
+            f"{per_lane[str(d['chunk'])] / 1024:.0f} KiB; {per_lane[str(d['batch'])] / 1024:.0f} KiB |"
+        )
     lines += [
         "",
         "Ratios above 1: jboom is faster. Throughput: jboom's warm batch against IPOPT's solves "
@@ -310,6 +365,12 @@ def main(argv=None):
     parser.add_argument("--n-control", type=int, default=8 if SMOKE else 20)
     parser.add_argument("--runs", type=int, default=1 if SMOKE else 3)
     parser.add_argument("--no-jit", action="store_true", help="Skip CasADi's C code.")
+    parser.add_argument(
+        "--diagnose",
+        type=lambda text: [int(s) for s in text.split(",") if s],
+        default=[],
+        help="Batch sizes (multiples of --points) to compare with chunks of --points lanes.",
+    )
     parser.add_argument("--out", type=Path, default=Path("results/benchmark_sweep_cases"))
     parser.add_argument("--docs", action="store_true", help="Write the tables into docs.")
     args = parser.parse_args(argv)

@@ -47,10 +47,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jboom  # noqa: E402
-from jboom._studies.sweep import SweepConfig, _plan, _take_points  # noqa: E402
 from jboom.io import provenance, write_benchmark  # noqa: E402
 from jboom.reference import CasadiSweep  # noqa: E402
 
@@ -60,6 +60,10 @@ from benchmark_sweep import _relative, casadi_build, machine  # noqa: E402
 SMOKE = os.environ.get("SMOKE", "") not in ("", "0")
 ROOT = Path(__file__).resolve().parent.parent
 CASES = ("rate", "zero_residual")
+
+
+def _take_points(tree, index):
+    return jax.tree.map(lambda x: x[index] if eqx.is_array(x) else x, tree)
 
 
 def sweep_mapping(case: str, args) -> dict:
@@ -86,10 +90,9 @@ class Case:
 
     def __init__(self, name: str, args):
         self.name = name
-        self.config = SweepConfig.from_mapping(sweep_mapping(name, args))
+        self.config = jboom.SweepConfig.from_mapping(sweep_mapping(name, args))
         (group,) = self.config.groups
-        plan = _plan(self.config, None)
-        self.batch, self.frame = plan.batches[0], plan.frames[0]
+        self.batch, self.frame = self.config.group_batch(group), self.config.frame_settings(group)
         self.space = self.config.space(group)
         self.settings = self.config.minimize_settings(group)
         self.criterion = self.config.criterion(group)
@@ -110,18 +113,20 @@ class Case:
         )
 
     def memory(self, size: int) -> dict:
-        """XLA's memory analysis of `solve_batch`'s program for `size` lanes on one device
-        (compiled ahead of time for it: the compile time again)."""
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-        from jboom._studies.batch import _solve_sharded
-
+        """XLA's memory analysis of the program of `solve_batch` for `size` lanes on one
+        device, `jax.vmap` of `solve_point` (compiled ahead of time: the compile time again)."""
         batch = _take_points(self.batch, np.arange(size) % self.points)
-        sharding = NamedSharding(
-            Mesh(np.asarray(jax.devices()[:1]), ("points",)), PartitionSpec("points")
-        )
-        lowered = _solve_sharded.lower(batch, self.space, self.settings, self.frame, sharding)
-        analysis = lowered.lowered.compile().memory_analysis()  # jax.stages.Lowered
+        space, settings, frame = self.space, self.settings, self.frame
+
+        def lanes(batch):
+            def lane(params, manoeuvre, criterion, constraints):
+                return jboom.solve_point(
+                    params, manoeuvre, space, criterion, settings, frame, constraints
+                )
+
+            return jax.vmap(lane)(*batch)
+
+        analysis = eqx.filter_jit(lanes).lower(batch).lowered.compile().memory_analysis()
         names = ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes")
         return {name: int(getattr(analysis, name)) for name in names}
 

@@ -482,6 +482,40 @@ class SweepConfig:
         simulation = constraint_simulation(params, np.asarray(manoeuvre.duration), space)
         return dataclasses.replace(constraints, simulation=simulation, **bounds)
 
+    def group_batch(self, group: Group | None = None, criterion=None) -> tuple:
+        """`(params, manoeuvre, criterion, constraints)` of the points of `group` (default:
+        the first), every array leaf with the leading axis of the group's points: the
+        arguments of `jboom.solve_batch` for the whole group (`criterion` default: the
+        group's, `criterion(group)`)."""
+        from .batch import broadcast_batch
+
+        group = group or self.groups[0]
+        size = group.index.size
+        params, manoeuvre = self.batch(group.index)
+        lanes = criterion if criterion is not None else self.criterion(group)
+        constraints = broadcast_batch(self.constraints(group), size)
+        return params, manoeuvre, broadcast_batch(lanes, size), constraints
+
+    def frame_settings(self, group: Group | None = None):
+        """The `jboom.FrameSettings` of the frame response of the points of `group` (default:
+        the first): the runner's steps per period, at most the group's largest equal-step
+        count, a grid that resolves its frame periods, the group's frame start and saved
+        points."""
+        from .._simulation.measures import save_points_for
+        from .batch import FrameSettings
+
+        group = group or self.groups[0]
+        params, manoeuvre = self.batch(group.index)
+        steps = _equal_steps(params, manoeuvre.duration, self.runner)
+        return FrameSettings(
+            steps_per_period=self.runner["steps_per_period"],
+            min_steps=self.runner["min_steps"],
+            max_steps=int(steps.max()),
+            n_grid=max(FrameSettings().n_grid, save_points_for(params, manoeuvre.duration)),
+            frame_start=group.problem.frame_start,
+            n_save=group.problem.n_save,
+        )
+
     @property
     def constrained(self) -> dict:
         """What the sweep constrains: `{"zero_residual": in any group, "max_speed": set, ...}`
@@ -746,27 +780,13 @@ class _Plan:
 
 
 def _plan(config: SweepConfig, criterion) -> _Plan:
-    from .._simulation.measures import save_points_for
-    from .batch import FrameSettings, broadcast_batch
-
     runner = config.runner
     batches, frames, chunks = [], [], []
     for g, group in enumerate(config.groups):
-        params, manoeuvre = config.batch(group.index)
-        steps = _equal_steps(params, manoeuvre.duration, runner)
-        lanes = criterion if criterion is not None else config.criterion(group)
-        constraints = broadcast_batch(config.constraints(group), group.index.size)
-        batches.append((params, manoeuvre, broadcast_batch(lanes, group.index.size), constraints))
-        frames.append(
-            FrameSettings(
-                steps_per_period=runner["steps_per_period"],
-                min_steps=runner["min_steps"],
-                max_steps=int(steps.max()),
-                n_grid=max(FrameSettings().n_grid, save_points_for(params, manoeuvre.duration)),
-                frame_start=group.problem.frame_start,
-                n_save=group.problem.n_save,
-            )
-        )
+        batch = config.group_batch(group, criterion)
+        steps = _equal_steps(batch[0], batch[1].duration, runner)
+        batches.append(batch)
+        frames.append(config.frame_settings(group))
         order = group.index[np.argsort(-steps, kind="stable")]
         chunks += [(g, index) for index in chunk_slices(order, runner["chunk_size"])]
     return _Plan(batches, frames, chunks)

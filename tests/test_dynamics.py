@@ -414,3 +414,11 @@ def test_static_frame_angle_of_an_element_does_not_depend_on_its_batch():
     assert with_soft[2].tolist() == stiff_only[2].tolist()
     expected = [reference_static_angle(a, c=1e7) for a in alphas]
     np.testing.assert_allclose(with_soft[2], expected, rtol=0, atol=1e-13)
+
+
+def test_static_frame_angle_two_steps_reach_round_off_for_the_papers_base():
+    p = jboom.BoomParameters()  # q = m2 g arm / (c l2^2) ~ 1e-3
+    alphas = np.deg2rad(np.linspace(-180.0, 180.0, 73))
+    expected = np.array([reference_static_angle(a) for a in alphas])
+    got = np.asarray(jboom.static_frame_angle(p, jnp.asarray(alphas), iterations=2))
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-15)

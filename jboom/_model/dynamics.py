@@ -104,7 +104,7 @@ def static_frame_angle(params: BoomParameters, alpha, *, iterations: int = EQUIL
     on either side of the root), converges quadratically: its error obeys
     $e_{n+1} \\le \\frac{q}{2(1-q)} e_n^2$ with $q = w/k$ and starts below the bracket's width
     $2q$. Each element stops once its step is at round-off (4 ulp of $|\\varphi| + w/k$):
-    3-4 steps for the paper's $q \\approx 10^{-3}$, at most `iterations` (static, default
+    2 steps reach round-off for the paper's $q \\approx 10^{-3}$, at most `iterations` (static, default
     `EQUILIBRIUM_ITERATIONS`, round-off for every $q \\le 1 - 10^{-6}$: tests/test_dynamics.py).
     An element's value does not depend on the others of its array or batch: the loop runs
     until every element has stopped, and a stopped element is left as it is.

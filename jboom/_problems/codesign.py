@@ -48,6 +48,7 @@ design is returned (`improved` False): the co-design is never worse.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import equinox as eqx
 import jax
@@ -415,22 +416,28 @@ def _start(spec: _Spec, data: _Data, z, beta):
 # -- the co-design ------------------------------------------------------------------------
 
 
+#: The keywords of `jboom.design_mounting` that `codesign_mounting` takes (with its defaults).
+CODESIGN_LIMITS = (
+    "a1_bounds",
+    "a2_bounds",
+    "min_length",
+    "max_length",
+    "max_stroke_ratio",
+    "min_sin_psi",
+    "max_stroke_speed",
+    "frame_start",
+    "smoothing",
+)
+
+
 def codesign_mounting(
     problem=None,
     *,
     params: BoomParameters | None = None,
     objective: str = "peak",
     torque_weight: float = 0.0,
-    a1_bounds=(0.2, 2.0),
-    a2_bounds=(0.2, 2.0),
-    min_length: float | None = None,
-    max_length: float | None = None,
-    max_stroke_ratio: float | None = 2.0,
-    min_sin_psi: float = 0.05,
-    max_stroke_speed: float | None = None,
-    frame_start: str | None = None,
-    smoothing: float = 1e-6,
     n_control: int | None = None,
+    **limits,
 ) -> CodesignResult:
     """The motion and the mounting $(a_1, a_2)$ that together minimise a rod-force
     objective (see the module's docstring for the maths), from the sequential design.
@@ -443,9 +450,9 @@ def codesign_mounting(
     - `params`: the `jboom.BoomParameters` (default: the problem's).
     - `objective`: `"peak"` (max $|F_1|$) or `"rms"` (RMS of $F_1$), N.
     - `torque_weight` $w \\ge 0$ (1/m): $J = \\sqrt{F^2 + (w C_\\delta)^2}$.
-    - `a1_bounds`, `a2_bounds`, `min_length`, `max_length`, `max_stroke_ratio`,
-      `min_sin_psi`, `max_stroke_speed`, `frame_start`, `smoothing`: as for
-      `jboom.design_mounting` (`min_sin_psi` now constrains the motion).
+    - `limits`: `a1_bounds`, `a2_bounds`, `min_length`, `max_length`, `max_stroke_ratio`,
+      `min_sin_psi`, `max_stroke_speed`, `frame_start`, `smoothing`, with the meanings and
+      defaults of `jboom.design_mounting` (`min_sin_psi` now constrains the motion).
 
     **Returns:** a `CodesignResult`. Raises `ParameterError` for bad input, `GeometryError`
     where no mounting in the bounds meets the limits over the problem's motion or its eq. (3)
@@ -463,22 +470,25 @@ def codesign_mounting(
         raise ParameterError(
             f"torque_weight must be a finite number >= 0 (1/m), got {format_value(torque_weight)}."
         )
+    unknown = sorted(set(limits) - set(CODESIGN_LIMITS))
+    if unknown:
+        raise ParameterError(
+            f"codesign_mounting does not take {unknown}; its limits are those of "
+            f"jboom.design_mounting: {list(CODESIGN_LIMITS)}."
+        )
     problem = Problem() if problem is None else problem
     if n_control is not None:
         problem = problem.replace(n_control=int(n_control))
     params = problem.parameters() if params is None else params
-    frame_start = problem.frame_start if frame_start is None else frame_start
-    limits = dict(
-        a1_bounds=a1_bounds,
-        a2_bounds=a2_bounds,
-        min_length=min_length,
-        max_length=max_length,
-        max_stroke_ratio=max_stroke_ratio,
-        min_sin_psi=min_sin_psi,
-        max_stroke_speed=max_stroke_speed,
-        frame_start=frame_start,
-        smoothing=smoothing,
-    )
+    defaults = inspect.signature(design_mounting).parameters
+    limits = {name: limits.get(name, defaults[name].default) for name in CODESIGN_LIMITS}
+    if limits["frame_start"] is None:
+        limits["frame_start"] = problem.frame_start
+    a1_bounds, a2_bounds = limits["a1_bounds"], limits["a2_bounds"]
+    min_length, max_length = limits["min_length"], limits["max_length"]
+    max_stroke_ratio, min_sin_psi = limits["max_stroke_ratio"], limits["min_sin_psi"]
+    max_stroke_speed, frame_start = limits["max_stroke_speed"], limits["frame_start"]
+    smoothing = limits["smoothing"]
     # checks every input, and raises for a motion or limits no mounting can serve
     sequential = design_mounting(problem, params=params, objective=objective, **limits)
     space, manoeuvre = problem.space(), problem.manoeuvre()
